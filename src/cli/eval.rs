@@ -1,0 +1,10 @@
+//! `keygrasp eval` (being built: see the open issue).
+
+/// Flags.
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+/// Fails loudly until the command is built.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`keygrasp eval` is not built yet")
+}

@@ -1,0 +1,10 @@
+//! `keygrasp make-defaults` (being built: see the open issue).
+
+/// Flags.
+#[derive(Debug, clap::Args)]
+pub struct Args {}
+
+/// Fails loudly until the command is built.
+pub fn run(_args: Args) -> anyhow::Result<()> {
+    anyhow::bail!("`keygrasp make-defaults` is not built yet")
+}
