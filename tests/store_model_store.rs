@@ -242,3 +242,16 @@ fn a_bad_class_file_is_reported_with_its_path() {
     let err = store.classes().unwrap_err();
     assert!(err.to_string().contains("jug"), "{err}");
 }
+
+#[test]
+fn write_under_a_file_instead_of_a_directory_fails_cleanly() {
+    // Fails for every user (root included): the parent of the target is a regular file.
+    let tmp = tempfile::tempdir().unwrap();
+    let not_a_dir = tmp.path().join("plain");
+    std::fs::write(&not_a_dir, b"keep").unwrap();
+    let err = write_atomic(&not_a_dir.join("model.json"), b"new").unwrap_err();
+    assert!(matches!(err, StoreError::Io { .. }), "{err:?}");
+    assert!(err.to_string().contains("plain"), "{err}");
+    assert_eq!(std::fs::read(&not_a_dir).unwrap(), b"keep");
+    assert_eq!(dir_entries(tmp.path()), vec!["plain".to_string()]);
+}

@@ -18,8 +18,13 @@
 //! that noise would spin around the link.
 
 mod class_def;
+pub mod frame;
+mod multiview;
+mod triangulate;
 
 pub use class_def::{validate_borrows, Borrow, ClassDef, Link};
+pub use frame::{distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame};
+pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
 
 use std::collections::BTreeMap;
 
