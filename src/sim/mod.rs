@@ -1,11 +1,62 @@
-//! Synthetic world: procedural objects of the paper's six classes (sec. IV-A b), Fig. 1
-//! and 2(a)), their part densities and ground-truth keypoints.
+//! The synthetic world every test and the evaluation stand on (issue 2, "Synthetic
+//! scenes"): procedural instances of the paper's six classes (sec. IV-A b, Fig. 1 and
+//! 2(a)) with part labels, densities and ground-truth keypoints; the ground truth of where
+//! each task wants the hand (sec. III-C, the expert's region); and ray-cast RGB-D views
+//! from the paper's four predefined wrist-camera poses (sec. III-D) with the D415 noise
+//! model of sec. IV-A (eq. 7–9).
+//!
+//! Departures from the paper: the objects are procedural (the paper used real ones), so
+//! each class has parametric instances that vary in size, proportions and handle shape as
+//! in Fig. 1 and 2(a); instance 0 trains the shipped models and 1–3 are unseen. Each object
+//! is a union of closed solids in its own frame: resting on z = 0, its bounding box centred
+//! on x = y = 0; tools lie along x with the handle toward −x. Where each keypoint sits is
+//! written in [`cup`] and [`tools`].
+
+mod cup;
+mod render;
+mod scene;
+mod shapes;
+mod tools;
+
+pub use render::{camera_poses, render_frame, RenderConfig};
+pub use scene::{render_scene, Scene, SceneSpec};
+
+use crate::geometry::{Isometry3, MeshError, Point3, TriMesh, Vector3};
+use std::collections::BTreeMap;
 
 /// The paper's six object classes.
 pub const CLASSES: [&str; 6] = ["cup", "hammer", "screwdriver", "brush", "dustpan", "spoon"];
 
 /// The instance whose exemplars train the shipped task models; evaluation uses 1, 2, 3.
 pub const TRAINING_INSTANCE: u32 = 0;
+
+/// Instances 0..INSTANCES exist for every class.
+pub const INSTANCES: u32 = 4;
+
+/// Why a synthetic object or scene could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// The class is not one of [`CLASSES`].
+    #[error("unknown object class {0:?} (known: cup, hammer, screwdriver, brush, dustpan, spoon)")]
+    UnknownClass(String),
+    /// The class has no such instance.
+    #[error("class {class:?} has no instance {instance} (instances 0..{INSTANCES})")]
+    UnknownInstance {
+        /// The class.
+        class: String,
+        /// The instance asked for.
+        instance: u32,
+    },
+    /// A scene parameter is out of range.
+    #[error("bad scene parameter: {0}")]
+    BadParameter(String),
+    /// The object's mesh is unusable for ray casting.
+    #[error("object mesh: {0}")]
+    Mesh(#[from] MeshError),
+    /// The render configuration is invalid.
+    #[error("render configuration: {0}")]
+    Camera(#[from] crate::camera::CameraError),
+}
 
 /// A named part of an object and the density of its material.
 #[derive(Debug, Clone, PartialEq)]
@@ -14,4 +65,179 @@ pub struct Part {
     pub name: String,
     /// Density of the part's material, kg/m³.
     pub density_kg_m3: f64,
+}
+
+/// Mass and centre of mass of a solid object.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MassProperties {
+    /// Total mass, kg.
+    pub mass_kg: f64,
+    /// Centre of mass, in the object's current frame.
+    pub centre_of_mass: Point3,
+}
+
+/// A procedural object: its surface, part labels, densities and true keypoints, in the
+/// frame stated by the function that returns it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SimObject {
+    /// Class name, one of [`CLASSES`].
+    pub class: String,
+    /// Instance number.
+    pub instance: u32,
+    /// Union of closed, outward-wound solids (vertices are not shared between solids).
+    pub mesh: TriMesh,
+    /// Index into `parts` of each triangle.
+    pub triangle_part: Vec<u16>,
+    /// The object's parts.
+    pub parts: Vec<Part>,
+    /// Ground-truth semantic keypoints (names as in INTERFACES.md).
+    pub keypoints: BTreeMap<String, Point3>,
+}
+
+impl SimObject {
+    /// The part label of a triangle.
+    pub fn part_name(&self, triangle: usize) -> &str {
+        &self.parts[self.triangle_part[triangle] as usize].name
+    }
+
+    /// The part label of every triangle, as the capture's ground truth stores it.
+    pub fn triangle_part_names(&self) -> Vec<String> {
+        (0..self.triangle_part.len())
+            .map(|t| self.part_name(t).to_string())
+            .collect()
+    }
+
+    /// A copy scaled by `scale` about the object origin, then moved by `world_from_object`.
+    pub fn placed(&self, world_from_object: &Isometry3, scale: f64) -> SimObject {
+        let map = |p: &Point3| world_from_object * Point3::from(p.coords * scale);
+        SimObject {
+            class: self.class.clone(),
+            instance: self.instance,
+            mesh: TriMesh {
+                vertices: self.mesh.vertices.iter().map(map).collect(),
+                triangles: self.mesh.triangles.clone(),
+            },
+            triangle_part: self.triangle_part.clone(),
+            parts: self.parts.clone(),
+            keypoints: self
+                .keypoints
+                .iter()
+                .map(|(n, p)| (n.clone(), map(p)))
+                .collect(),
+        }
+    }
+
+    /// Mass and centre of mass from the closed solids and their parts' densities.
+    pub fn mass_properties(&self) -> MassProperties {
+        mass_properties(&self.mesh, |t| {
+            self.parts[self.triangle_part[t] as usize].density_kg_m3
+        })
+    }
+}
+
+/// Mass properties of a mesh whose closed components each have one density, given per
+/// triangle (divergence theorem: each triangle spans a signed tetrahedron with the origin).
+/// Exact for closed components of uniform density, whatever the origin; a component whose
+/// triangles carry different densities gets a blend (none of the sim objects has one).
+/// Where solids overlap, the overlap counts twice.
+pub fn mass_properties(mesh: &TriMesh, density_kg_m3: impl Fn(usize) -> f64) -> MassProperties {
+    let mut mass_kg = 0.0;
+    let mut moment = Vector3::zeros();
+    for t in 0..mesh.triangles.len() {
+        let [a, b, c] = mesh.corners(t);
+        let m = density_kg_m3(t) * a.coords.dot(&b.coords.cross(&c.coords)) / 6.0;
+        mass_kg += m;
+        moment += (a.coords + b.coords + c.coords) * (m / 4.0);
+    }
+    let centre_of_mass = if mass_kg.abs() > 0.0 {
+        Point3::from(moment / mass_kg)
+    } else {
+        Point3::origin()
+    };
+    MassProperties {
+        mass_kg,
+        centre_of_mass,
+    }
+}
+
+/// What a class builder returns before it is put in the object frame.
+struct Built {
+    assembly: shapes::Assembly,
+    parts: Vec<Part>,
+    keypoints: BTreeMap<String, Point3>,
+}
+
+/// Builds instance `instance` of `class` in its object frame: resting on z = 0, bounding
+/// box centred on x = y = 0.
+pub fn make_instance(class: &str, instance: u32) -> Result<SimObject, SimError> {
+    if !CLASSES.contains(&class) {
+        return Err(SimError::UnknownClass(class.to_string()));
+    }
+    if instance >= INSTANCES.min(cup::INSTANCES).min(tools::INSTANCES) {
+        return Err(SimError::UnknownInstance {
+            class: class.to_string(),
+            instance,
+        });
+    }
+    let built = match class {
+        "cup" => cup::build(instance),
+        "hammer" => tools::hammer(instance),
+        "screwdriver" => tools::screwdriver(instance),
+        "brush" => tools::brush(instance),
+        "dustpan" => tools::dustpan(instance),
+        _ => tools::spoon(instance),
+    };
+    let mesh = built.assembly.mesh;
+    let (lo, hi) = mesh.bounds().ok_or(MeshError::Empty)?;
+    let shift = Vector3::new(-0.5 * (lo.x + hi.x), -0.5 * (lo.y + hi.y), -lo.z);
+    let mesh = TriMesh::new(
+        mesh.vertices.iter().map(|v| v + shift).collect(),
+        mesh.triangles,
+    )?;
+    Ok(SimObject {
+        class: class.to_string(),
+        instance,
+        mesh,
+        triangle_part: built.assembly.labels,
+        parts: built.parts,
+        keypoints: built
+            .keypoints
+            .into_iter()
+            .map(|(n, p)| (n, p + shift))
+            .collect(),
+    })
+}
+
+/// Which parts a task wants the contacts on, and which the hand must leave clear.
+#[derive(Debug, Clone, PartialEq)]
+pub struct TaskRegion {
+    /// Parts the fingers should touch.
+    pub grasp_parts: Vec<String>,
+    /// Parts no finger may touch (the receiver's handle, the working end, the rim).
+    pub keep_clear_parts: Vec<String>,
+}
+
+/// The ground truth of "where the task wants it": handover leaves the handle free for the
+/// receiver; tool use grasps the handle and leaves the working end free; pour (cup) grasps
+/// the handle and leaves the rim and inside free. `None` for an unknown (class, task).
+/// Parts in neither list (a screwdriver's tip at handover) are neutral.
+pub fn task_region(class: &str, task: &str) -> Option<TaskRegion> {
+    let (grasp, clear): (&[&str], &[&str]) = match (class, task) {
+        ("cup", "handover") => (&["body", "rim", "inside"], &["handle"]),
+        ("cup", "pour") => (&["handle"], &["rim", "inside"]),
+        ("screwdriver", "handover") => (&["shaft"], &["handle"]),
+        ("screwdriver", "tool_use") => (&["handle"], &["shaft", "tip"]),
+        ("hammer" | "brush", "handover") => (&["head"], &["handle"]),
+        ("hammer" | "brush", "tool_use") => (&["handle"], &["head"]),
+        ("dustpan", "handover") => (&["pan"], &["handle"]),
+        ("dustpan", "tool_use") => (&["handle"], &["pan"]),
+        ("spoon", "handover") => (&["bowl"], &["handle"]),
+        ("spoon", "tool_use") => (&["handle"], &["bowl"]),
+        _ => return None,
+    };
+    let owned = |list: &[&str]| list.iter().map(|s| s.to_string()).collect();
+    Some(TaskRegion {
+        grasp_parts: owned(grasp),
+        keep_clear_parts: owned(clear),
+    })
 }

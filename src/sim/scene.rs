@@ -1,0 +1,86 @@
+//! One synthetic scene as the evaluation and the tests use it: an instance, uniformly
+//! scaled, turned about z, standing on the table at the world origin, seen from the four
+//! predefined views (sec. III-D), kept in memory as a [`Capture`] with ground truth.
+
+use super::render::{camera_poses, RenderConfig, Renderer};
+use super::{make_instance, SimError, SimObject};
+use crate::capture::{Capture, GroundTruth};
+use crate::geometry::{Isometry3, Plane, Point3, Vector3};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rayon::prelude::*;
+use std::collections::BTreeMap;
+
+/// What to render.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneSpec {
+    /// Object class.
+    pub class: String,
+    /// Instance of the class.
+    pub instance: u32,
+    /// Seed of every random draw (depth and keypoint noise).
+    pub seed: u64,
+    /// Rotation of the object about the world z axis, radians.
+    pub yaw_rad: f64,
+    /// Uniform scale applied about the object origin (1 = as built).
+    pub scale: f64,
+}
+
+/// A rendered scene: the object in the world frame and its capture (with ground truth).
+#[derive(Debug, Clone)]
+pub struct Scene {
+    /// The object, world frame.
+    pub object: SimObject,
+    /// The four views, table plane and ground truth.
+    pub capture: Capture,
+}
+
+/// Smallest and largest scale a scene accepts: beyond these the objects leave the views or
+/// stop being graspable, which is a caller's mistake rather than a scene.
+const SCALE_RANGE: (f64, f64) = (0.25, 4.0);
+
+/// Builds and renders the scene of `spec`; deterministic for `spec.seed`.
+pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, SimError> {
+    if !(spec.scale.is_finite() && spec.scale >= SCALE_RANGE.0 && spec.scale <= SCALE_RANGE.1) {
+        return Err(SimError::BadParameter(format!(
+            "scale {} is outside [{}, {}]",
+            spec.scale, SCALE_RANGE.0, SCALE_RANGE.1
+        )));
+    }
+    if !spec.yaw_rad.is_finite() {
+        return Err(SimError::BadParameter(format!(
+            "yaw {} is not finite",
+            spec.yaw_rad
+        )));
+    }
+    config.intrinsics.validate()?;
+    let table = Plane::table_z0();
+    let world_from_object = Isometry3::rotation(Vector3::z() * spec.yaw_rad);
+    let object = make_instance(&spec.class, spec.instance)?.placed(&world_from_object, spec.scale);
+    let (lo, hi) = object
+        .mesh
+        .bounds()
+        .ok_or(crate::geometry::MeshError::Empty)?;
+    let target = Point3::from((lo.coords + hi.coords) * 0.5);
+    let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
+    let seeds: [u64; 4] = std::array::from_fn(|_| rng.random());
+    let poses = camera_poses(&target);
+    let renderer = Renderer::new(&object, &table);
+    let frames = (0..4)
+        .into_par_iter()
+        .map(|view| renderer.render(&poses[view], config, seeds[view]))
+        .collect();
+    let capture = Capture {
+        object_class: object.class.clone(),
+        frames,
+        table: Some(table),
+        keypoints_3d: BTreeMap::new(),
+        ground_truth: Some(GroundTruth {
+            mesh: object.mesh.clone(),
+            triangle_part: Some(object.triangle_part_names()),
+            keypoints: object.keypoints.clone(),
+            parts: object.parts.clone(),
+        }),
+    };
+    Ok(Scene { object, capture })
+}
