@@ -21,7 +21,8 @@ pub struct ClassDef {
     /// Part labels of the class's surfaces (for evaluation and visualisation).
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub parts: Vec<String>,
-    /// Skeleton links; each defines one keypoint frame.
+    /// Skeleton links; each defines one keypoint frame. The order is the priority when a
+    /// surface point is equally near two links (see `keypoints::nearest_link`).
     pub links: Vec<Link>,
     /// Tasks this class supports.
     pub tasks: Vec<String>,

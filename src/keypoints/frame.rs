@@ -31,6 +31,11 @@ pub const MIN_LINK_LENGTH_M: f64 = 1e-3;
 pub const COLLINEAR_SIN: f64 = 0.05;
 /// A sign test must exceed this fraction of the points' spread to count.
 pub const SIGN_MARGIN: f64 = 0.05;
+/// Below this anisotropy a principal-axes frame's roll about x is set by noise, not shape.
+pub const MIN_ANISOTROPY: f64 = 0.1;
+/// Distances to two links closer than this count as a tie (metres). Points beyond a shared
+/// endpoint are exactly as far from both links, and rounding must not decide between them.
+pub const LINK_TIE_TOLERANCE_M: f64 = 1e-9;
 
 /// How a frame's y/z axes were fixed.
 #[derive(Debug, Clone, PartialEq)]
@@ -75,6 +80,16 @@ impl KeypointFrame {
             ),
             link_length_m: self.link_length_m,
             basis: self.basis.clone(),
+        }
+    }
+
+    /// False for a principal-axes frame of a (nearly) round cross-section
+    /// (anisotropy < [`MIN_ANISOTROPY`]): its y/z are then arbitrary about x, and an encoding
+    /// that must be rotation invariant should not depend on the azimuth about x.
+    pub fn roll_defined(&self) -> bool {
+        match self.basis {
+            FrameBasis::ThirdKeypoint(_) => true,
+            FrameBasis::PrincipalAxes { anisotropy } => anisotropy >= MIN_ANISOTROPY,
         }
     }
 
@@ -259,8 +274,11 @@ pub fn distance_to_segment_m(p: &Point3, a: &Point3, b: &Point3) -> f64 {
 }
 
 /// The index in `class.links` of the link nearest to `p` (distance to its segment) among the
-/// links whose two keypoints are present, with that distance; ties go to the earlier link.
-/// `None` if no link has both keypoints.
+/// links whose two keypoints are present, with that distance. Ties (within
+/// [`LINK_TIE_TOLERANCE_M`]) go to the earlier link, so the order of `class.links` is their
+/// priority: a point beyond an endpoint two links share (a cup's base below `bottom`, a
+/// hammer's claw beyond `handle_end`) belongs to the link listed first, whatever the
+/// rounding. `None` if no link has both keypoints.
 pub fn nearest_link(class: &ClassDef, keypoints: &Keypoints3d, p: &Point3) -> Option<(usize, f64)> {
     class
         .links
@@ -272,7 +290,7 @@ pub fn nearest_link(class: &ClassDef, keypoints: &Keypoints3d, p: &Point3) -> Op
             Some((i, distance_to_segment_m(p, a, b)))
         })
         .fold(None, |best: Option<(usize, f64)>, (i, d)| match best {
-            Some((_, best_d)) if best_d <= d => best,
+            Some((_, best_d)) if d >= best_d - LINK_TIE_TOLERANCE_M => best,
             _ => Some((i, d)),
         })
 }

@@ -23,7 +23,10 @@ mod multiview;
 mod triangulate;
 
 pub use class_def::{validate_borrows, Borrow, ClassDef, Link};
-pub use frame::{distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame};
+pub use frame::{
+    distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
+    LINK_TIE_TOLERANCE_M,
+};
 pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
 
 use std::collections::BTreeMap;

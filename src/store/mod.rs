@@ -20,7 +20,7 @@ mod atomic;
 mod model_store;
 
 pub use atomic::write_atomic;
-pub use model_store::ModelStore;
+pub use model_store::{class_path, ModelStore, CLASSES_DIR};
 
 use std::path::PathBuf;
 
