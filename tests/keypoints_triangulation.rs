@@ -128,7 +128,11 @@ fn one_pixel_noise_over_four_views_stays_within_two_millimetres() {
         "1 px noise, 4 views, 30 seeds: mean error {:.3} mm, worst {worst_mm:.3} mm",
         sum_mm / count
     );
+    // The predicted standard deviations for this geometry are 0.27/0.27/0.41 mm (x/y/z); the
+    // worst of 90 draws (seed 9, `bottom`, whose v noise is +1.5…+2.9 px in all four views)
+    // is close to 2 mm because a common bias in v maps straight into z.
     assert!(worst_mm < 2.0, "worst error {worst_mm:.3} mm");
+    assert!(sum_mm / count < 0.7, "mean error {:.3} mm", sum_mm / count);
 }
 
 #[test]
@@ -283,4 +287,68 @@ fn a_point_behind_the_cameras_is_not_accepted() {
     if let Some(p) = result.keypoints.get("top") {
         panic!("accepted a point at {p:?}");
     }
+}
+
+#[test]
+fn two_outliers_among_six_views_are_both_rejected() {
+    let truth = cup_keypoints();
+    let target = Point3::new(0.0, 0.0, 0.05);
+    let mut poses = four_views(target);
+    poses.push(look_at(Point3::new(0.1, 0.2, 0.42), target));
+    poses.push(look_at(Point3::new(-0.25, 0.05, 0.38), target));
+    let mut views = frames(&truth, &poses, 1.0, 42);
+    for (frame, (du, dv)) in [(1usize, (35.0, 20.0)), (4, (-30.0, 45.0))] {
+        let k = views[frame]
+            .keypoints_2d
+            .iter_mut()
+            .find(|k| k.name == "top")
+            .unwrap();
+        k.u += du;
+        k.v += dv;
+    }
+    let result = triangulate(
+        &views,
+        &names(),
+        &Keypoints3d::new(),
+        &TriangulationConfig::default(),
+    );
+    assert_eq!(
+        result.rejected,
+        vec![("top".to_string(), 1), ("top".to_string(), 4)]
+    );
+    assert_eq!(result.inlier_frames["top"], vec![0, 2, 3, 5]);
+    assert!(error_mm(&result.keypoints, &truth, "top") < 2.0);
+}
+
+#[test]
+fn confidence_weights_the_reprojection_error() {
+    // One view is 2.5 px off (not an outlier). At confidence 0.1 it pulls the point less
+    // than at 0.9.
+    let truth = cup_keypoints();
+    let poses = four_views(Point3::new(0.0, 0.0, 0.05));
+    let error_with = |confidence: f64| {
+        let mut views = frames(&truth, &poses, 0.0, 0);
+        let k = views[2]
+            .keypoints_2d
+            .iter_mut()
+            .find(|k| k.name == "handle")
+            .unwrap();
+        k.u += 2.5;
+        k.confidence = confidence;
+        let result = triangulate(
+            &views,
+            &names(),
+            &Keypoints3d::new(),
+            &TriangulationConfig::default(),
+        );
+        assert!(result.rejected.is_empty());
+        error_mm(&result.keypoints, &truth, "handle")
+    };
+    let (low, high) = (error_with(0.1), error_with(0.9));
+    eprintln!("2.5 px bias in one view: {low:.4} mm at confidence 0.1, {high:.4} mm at 0.9");
+    assert!(
+        high > 0.05,
+        "the biased view should move the point ({high} mm)"
+    );
+    assert!(low < 0.35 * high, "{low} vs {high}");
 }
