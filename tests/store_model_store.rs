@@ -255,3 +255,39 @@ fn write_under_a_file_instead_of_a_directory_fails_cleanly() {
     assert_eq!(std::fs::read(&not_a_dir).unwrap(), b"keep");
     assert_eq!(dir_entries(tmp.path()), vec!["plain".to_string()]);
 }
+
+#[test]
+fn concurrent_writers_never_show_a_reader_a_torn_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store = ModelStore::open(tmp.path()).unwrap();
+    let rel = Path::new("task_models/cup/pour.json");
+    // Large values so a non-atomic write would be observable half-done.
+    let value = |writer: u64| Record {
+        name: format!("writer-{writer}"),
+        version: writer,
+        values_m: vec![writer as f64 * 0.001; 20_000],
+    };
+    store.write_json(rel, &value(0)).unwrap();
+    std::thread::scope(|scope| {
+        for writer in 1..=3u64 {
+            let store = &store;
+            scope.spawn(move || {
+                for _ in 0..15 {
+                    store.write_json(rel, &value(writer)).unwrap();
+                }
+            });
+        }
+        scope.spawn(|| {
+            for _ in 0..60 {
+                let read: Record = store.read_json(rel).unwrap();
+                assert_eq!(read, value(read.version), "a reader saw a mixed file");
+            }
+        });
+    });
+    let entries = dir_entries(&tmp.path().join("task_models/cup"));
+    assert_eq!(
+        entries,
+        vec!["pour.json".to_string()],
+        "temporary files left behind"
+    );
+}

@@ -96,17 +96,7 @@ impl ModelStore {
         })?;
         bytes.push(b'\n');
         if let Some(parent) = path.parent() {
-            if !parent.is_dir() {
-                std::fs::create_dir_all(parent).map_err(|source| StoreError::Io {
-                    path: parent.to_path_buf(),
-                    action: "create directory",
-                    source,
-                })?;
-                // The new directory entries must be durable before the file inside them is.
-                if let Some(grandparent) = parent.parent() {
-                    sync_dir(grandparent)?;
-                }
-            }
+            create_dirs_durably(parent)?;
         }
         write_atomic(&path, &bytes)
     }
@@ -209,6 +199,38 @@ impl ModelStore {
         })?;
         self.write_json(&rel, class)
     }
+}
+
+/// Creates `dir` and any missing ancestors, fsyncing the parent of each new directory so
+/// the entries survive a crash before the file written inside them does.
+fn create_dirs_durably(dir: &Path) -> Result<(), StoreError> {
+    let mut missing = Vec::new();
+    let mut cursor = Some(dir);
+    while let Some(d) = cursor {
+        if d.as_os_str().is_empty() || d.is_dir() {
+            break;
+        }
+        missing.push(d);
+        cursor = d.parent();
+    }
+    for d in missing.iter().rev() {
+        match std::fs::create_dir(d) {
+            Ok(()) => {}
+            // Another writer made it meanwhile: that is the state we want.
+            Err(e) if e.kind() == std::io::ErrorKind::AlreadyExists && d.is_dir() => {}
+            Err(source) => {
+                return Err(StoreError::Io {
+                    path: d.to_path_buf(),
+                    action: "create directory",
+                    source,
+                })
+            }
+        }
+        if let Some(parent) = d.parent().filter(|p| !p.as_os_str().is_empty()) {
+            sync_dir(parent)?;
+        }
+    }
+    Ok(())
 }
 
 /// `classes/<name>.json`, with the name checked.
