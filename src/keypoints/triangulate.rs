@@ -2,8 +2,9 @@
 //! positions of keypoints from multiple views"; issue 3, "Keypoints in 3-D").
 //!
 //! Per keypoint:
-//! 1. one observation per frame (the most confident detection of that name; detections below
-//!    `min_confidence` are ignored, since a weight near 0 carries no information);
+//! 1. one observation per frame (the most confident detection of that name; detections with
+//!    a confidence below `min_confidence` or above 1, and frames with unusable intrinsics or
+//!    pose, are ignored: a weight near 0 carries no information, and the others are invalid);
 //! 2. **consensus**: every pair of views with enough parallax is triangulated (DLT, then LM on
 //!    the pair); the hypothesis in front of its cameras whose reprojection errors are within
 //!    `consensus_threshold_px` for the largest total confidence wins (ties: smaller truncated
