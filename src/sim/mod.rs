@@ -18,7 +18,7 @@ mod scene;
 mod shapes;
 mod tools;
 
-pub use render::{camera_poses, render_frame, RenderConfig};
+pub use render::{camera_poses, camera_poses_at, render_frame, RenderConfig, VIEW_DISTANCE_M};
 pub use scene::{render_scene, Scene, SceneSpec};
 
 use crate::geometry::{Isometry3, MeshError, Point3, TriMesh, Vector3};

@@ -29,7 +29,7 @@ use rayon::prelude::*;
 use super::SimObject;
 
 /// Distance from the look-at target to each of the four cameras, metres.
-pub const VIEW_DISTANCE_M: f64 = 0.42;
+pub const VIEW_DISTANCE_M: f64 = 0.45;
 /// Elevation of the four cameras above the target's horizontal plane, radians.
 pub const VIEW_ELEVATION_RAD: f64 = 55.0 * std::f64::consts::PI / 180.0;
 /// Rays longer than this see nothing (the D415's useful range), metres.
@@ -67,11 +67,16 @@ impl Default for RenderConfig {
 /// azimuths 45°, 135°, 225° and 315° about the world z axis (the robot base at −x sees the
 /// object between two of them), each looking at `target` with the image's x axis level.
 pub fn camera_poses(target: &Point3) -> [Isometry3; 4] {
+    camera_poses_at(target, VIEW_DISTANCE_M)
+}
+
+/// The four views of [`camera_poses`] at `distance_m` from `target` (the arm backs off for
+/// long objects so they stay in view).
+pub fn camera_poses_at(target: &Point3, distance_m: f64) -> [Isometry3; 4] {
     std::array::from_fn(|k| {
         let azimuth = std::f64::consts::FRAC_PI_4 + std::f64::consts::FRAC_PI_2 * k as f64;
         let (ce, se) = (VIEW_ELEVATION_RAD.cos(), VIEW_ELEVATION_RAD.sin());
-        let eye =
-            target + Vector3::new(ce * azimuth.cos(), ce * azimuth.sin(), se) * VIEW_DISTANCE_M;
+        let eye = target + Vector3::new(ce * azimuth.cos(), ce * azimuth.sin(), se) * distance_m;
         look_at(&eye, target)
     })
 }

@@ -1,9 +1,11 @@
 //! One synthetic scene as the evaluation and the tests use it: an instance, uniformly
 //! scaled, turned about z, standing on the table at the world origin, seen from the four
-//! predefined views (sec. III-D), kept in memory as a [`Capture`] with ground truth.
+//! predefined views (sec. III-D; backed off for long objects so the whole object is in
+//! view, as a robot would), kept in memory as a [`Capture`] with ground truth.
 
-use super::render::{camera_poses, RenderConfig, Renderer};
+use super::render::{camera_poses_at, RenderConfig, Renderer, VIEW_DISTANCE_M};
 use super::{make_instance, SimError, SimObject};
+use crate::camera::Intrinsics;
 use crate::capture::{Capture, GroundTruth};
 use crate::geometry::{Isometry3, Plane, Point3, Vector3};
 use rand::{Rng, SeedableRng};
@@ -39,6 +41,35 @@ pub struct Scene {
 /// stop being graspable, which is a caller's mistake rather than a scene.
 const SCALE_RANGE: (f64, f64) = (0.25, 4.0);
 
+/// The four views, backed off from [`VIEW_DISTANCE_M`] in 25 mm steps (up to 0.8 m) until
+/// the object's bounding box projects inside every image with a 3 % margin.
+fn framing_poses(target: &Point3, lo: &Point3, hi: &Point3, k: &Intrinsics) -> [Isometry3; 4] {
+    let fits = |poses: &[Isometry3; 4]| {
+        poses.iter().all(|pose| {
+            let camera_from_world = pose.inverse();
+            (0..8).all(|i| {
+                let corner = Point3::new(
+                    if i & 1 == 0 { lo.x } else { hi.x },
+                    if i & 2 == 0 { lo.y } else { hi.y },
+                    if i & 4 == 0 { lo.z } else { hi.z },
+                );
+                k.project(&(camera_from_world * corner))
+                    .is_some_and(|(u, v)| {
+                        let (mu, mv) = (0.03 * k.width as f64, 0.03 * k.height as f64);
+                        u >= mu && v >= mv && u <= k.width as f64 - mu && v <= k.height as f64 - mv
+                    })
+            })
+        })
+    };
+    let mut distance_m = VIEW_DISTANCE_M;
+    let mut poses = camera_poses_at(target, distance_m);
+    while !fits(&poses) && distance_m < 0.8 {
+        distance_m += 0.025;
+        poses = camera_poses_at(target, distance_m);
+    }
+    poses
+}
+
 /// Builds and renders the scene of `spec`; deterministic for `spec.seed`.
 pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, SimError> {
     if !(spec.scale.is_finite() && spec.scale >= SCALE_RANGE.0 && spec.scale <= SCALE_RANGE.1) {
@@ -64,7 +95,7 @@ pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, Si
     let target = Point3::from((lo.coords + hi.coords) * 0.5);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let seeds: [u64; 4] = std::array::from_fn(|_| rng.random());
-    let poses = camera_poses(&target);
+    let poses = framing_poses(&target, &lo, &hi, &config.intrinsics);
     let renderer = Renderer::new(&object, &table);
     let frames = (0..4)
         .into_par_iter()
