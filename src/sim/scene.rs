@@ -42,22 +42,18 @@ pub struct Scene {
 const SCALE_RANGE: (f64, f64) = (0.25, 4.0);
 
 /// The four views, backed off from [`VIEW_DISTANCE_M`] in 25 mm steps (up to 0.8 m) until
-/// the object's bounding box projects inside every image with a 3 % margin.
-fn framing_poses(target: &Point3, lo: &Point3, hi: &Point3, k: &Intrinsics) -> [Isometry3; 4] {
+/// the object's vertices (a subsample of at most ~4000) project inside every image with a
+/// 3 % margin.
+fn framing_poses(target: &Point3, object: &SimObject, k: &Intrinsics) -> [Isometry3; 4] {
+    let step = (object.mesh.vertices.len() / 4000).max(1);
     let fits = |poses: &[Isometry3; 4]| {
         poses.iter().all(|pose| {
             let camera_from_world = pose.inverse();
-            (0..8).all(|i| {
-                let corner = Point3::new(
-                    if i & 1 == 0 { lo.x } else { hi.x },
-                    if i & 2 == 0 { lo.y } else { hi.y },
-                    if i & 4 == 0 { lo.z } else { hi.z },
-                );
-                k.project(&(camera_from_world * corner))
-                    .is_some_and(|(u, v)| {
-                        let (mu, mv) = (0.03 * k.width as f64, 0.03 * k.height as f64);
-                        u >= mu && v >= mv && u <= k.width as f64 - mu && v <= k.height as f64 - mv
-                    })
+            object.mesh.vertices.iter().step_by(step).all(|v| {
+                k.project(&(camera_from_world * v)).is_some_and(|(u, v)| {
+                    let (mu, mv) = (0.03 * k.width as f64, 0.03 * k.height as f64);
+                    u >= mu && v >= mv && u <= k.width as f64 - mu && v <= k.height as f64 - mv
+                })
             })
         })
     };
@@ -95,7 +91,7 @@ pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, Si
     let target = Point3::from((lo.coords + hi.coords) * 0.5);
     let mut rng = ChaCha8Rng::seed_from_u64(spec.seed);
     let seeds: [u64; 4] = std::array::from_fn(|_| rng.random());
-    let poses = framing_poses(&target, &lo, &hi, &config.intrinsics);
+    let poses = framing_poses(&target, &object, &config.intrinsics);
     let renderer = Renderer::new(&object, &table);
     let frames = (0..4)
         .into_par_iter()
