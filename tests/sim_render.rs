@@ -337,3 +337,41 @@ fn scene_places_the_object_and_every_view_sees_it() {
     )
     .is_err());
 }
+
+#[test]
+fn keypoint_noise_has_the_configured_spread_and_off_image_keypoints_are_omitted() {
+    let mut object = box_object();
+    object
+        .keypoints
+        .insert("far".into(), Point3::new(5.0, 0.0, 0.0));
+    let tiny = Intrinsics {
+        width: 64,
+        height: 36,
+        fx: small().fx / 5.0,
+        fy: small().fy / 5.0,
+        cx: 31.5,
+        cy: 17.5,
+    };
+    let cfg = RenderConfig {
+        intrinsics: tiny,
+        noise: NoiseModel::d415(),
+        add_noise: true,
+        keypoint_noise_px: 2.0,
+    };
+    let pose = looking_down(0.40);
+    let (u0, v0) = tiny
+        .project(&(pose.inverse() * Point3::new(0.01, 0.0, 0.05)))
+        .unwrap();
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut squares = 0.0;
+    let runs = 300;
+    for _ in 0..runs {
+        let frame = render_frame(&object, &Plane::table_z0(), &pose, &cfg, &mut rng);
+        assert!(frame.keypoints_2d.iter().all(|k| k.name != "far"));
+        let top = frame.keypoints_2d.iter().find(|k| k.name == "top").unwrap();
+        squares += (top.u - u0).powi(2) + (top.v - v0).powi(2);
+    }
+    // per-axis σ from 600 samples: within ±12 % of 2 px
+    let sigma = (squares / (2.0 * runs as f64)).sqrt();
+    assert!((sigma - 2.0).abs() < 0.24, "σ = {sigma:.3} px");
+}
