@@ -67,7 +67,7 @@ fn every_instance_is_a_valid_labelled_solid() {
                 assert!(inside, "{tag}: keypoint {name} at {p} outside the bounds");
             }
             let n = m.triangles.len();
-            assert!((1_500..=30_000).contains(&n), "{tag}: {n} triangles");
+            assert!((4_000..=30_000).contains(&n), "{tag}: {n} triangles");
             let mp = o.mass_properties();
             let (lo_kg, hi_kg) = mass_range_kg(class);
             assert!(

@@ -175,13 +175,14 @@ pub(super) fn extrude_y(polygon_xz: &[(f64, f64)], y0: f64, y1: f64, label: u16)
                 .collect(),
         )
     };
-    let rings = [
-        Ring::Pole(Point3::new(cx, y0, cz)),
-        ring(y0),
-        ring(y1),
-        Ring::Pole(Point3::new(cx, y1, cz)),
-    ];
-    stitch(&rings, &[label; 3])
+    // Side faces are split every ≤ 4 mm along y so no triangle is much longer than the
+    // object's other features (sampling and nearest-part lookups stay local).
+    let pieces = ((y1 - y0) / 0.004).ceil().max(1.0) as usize;
+    let mut rings = vec![Ring::Pole(Point3::new(cx, y0, cz))];
+    rings.extend((0..=pieces).map(|i| ring(y0 + (y1 - y0) * i as f64 / pieces as f64)));
+    rings.push(Ring::Pole(Point3::new(cx, y1, cz)));
+    let labels = vec![label; rings.len() - 1];
+    stitch(&rings, &labels)
 }
 
 /// An axis-aligned box `[min, max]`.

@@ -391,7 +391,7 @@ pub(super) fn hammer(instance: u32) -> Built {
     let (handle, head) = (0u16, 1u16);
     let butt = Point3::new(0.0, 0.0, p.half_height);
     let neck = Point3::new(p.handle_len, 0.0, 0.5 * p.head_h);
-    let steps = 40;
+    let steps = 60;
     let path = line(butt, neck, steps);
     // Swell at the grip, narrowing toward the head by `taper`.
     let half_axes: Vec<(f64, f64)> = (0..=steps)
@@ -406,7 +406,7 @@ pub(super) fn hammer(instance: u32) -> Built {
         })
         .collect();
     let mut assembly = Assembly::default();
-    assembly.add(sweep(&path, &half_axes, Vector3::z(), 32, handle));
+    assembly.add(sweep(&path, &half_axes, Vector3::z(), 48, handle));
     let (x0, x1) = (p.handle_len, p.handle_len + p.head_w);
     let c = 0.2 * p.head_w.min(p.head_h);
     let octagon = [
@@ -449,10 +449,10 @@ pub(super) fn brush(instance: u32) -> Built {
     let end = Point3::new(p.handle_len, 0.0, z);
     let mut assembly = Assembly::default();
     assembly.add(sweep(
-        &line(start, end, 30),
-        &[(p.half_width, p.half_height); 31],
+        &line(start, end, 60),
+        &[(p.half_width, p.half_height); 61],
         Vector3::z(),
-        32,
+        48,
         handle,
     ));
     let x1 = p.handle_len + p.block_len;
@@ -503,10 +503,10 @@ pub(super) fn dustpan(instance: u32) -> Built {
     let start = Point3::new(0.0, 0.0, z);
     let end = Point3::new(x0, 0.0, z);
     assembly.add(sweep(
-        &line(start, end, 30),
-        &[(p.half_width, p.half_height); 31],
+        &line(start, end, 60),
+        &[(p.half_width, p.half_height); 61],
         Vector3::z(),
-        32,
+        48,
         handle,
     ));
     Built {
