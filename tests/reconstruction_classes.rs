@@ -39,7 +39,7 @@ fn check(rows: &[(&str, u32)]) {
             m.accuracy_mm, m.completeness_mm, m.chamfer_mm
         );
         assert!(m.seen_samples > 1000, "{class} {instance}: {m:?}");
-        if !(m.chamfer_mm <= CHAMFER_LIMIT_MM) {
+        if m.chamfer_mm.is_nan() || m.chamfer_mm > CHAMFER_LIMIT_MM {
             failures.push(format!("{class} {instance}: {m:?}"));
         }
     }

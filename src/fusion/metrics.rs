@@ -6,7 +6,7 @@
 //!   reconstructed point, over the part of the true surface at least one camera saw;
 //! - chamfer: the mean of the two.
 //!
-//! A true-surface sample counts as seen when it projects inside a frame, onto an object
+//! A true-surface sample counts as seen when it faces the camera, projects inside a frame, onto an object
 //! pixel (if the frame has a mask), and that pixel's depth agrees with the sample's depth
 //! within [`SEEN_TOLERANCE_M`]. Completeness measures distances to points, so pass a cloud
 //! denser than the voxel size (e.g. a fine sampling of the extracted mesh) or the spacing
@@ -15,7 +15,7 @@
 use super::extract::Extraction;
 use crate::camera::Frame;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Point3, TriMesh};
+use crate::geometry::{Point3, TriMesh, Vector3};
 use parry3d_f64::query::PointQuery;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -64,8 +64,11 @@ pub fn surface_metrics(points: &[Point3], truth: &TriMesh, frames: &[Frame]) -> 
     let samples = truth.sample_uniform(count, &mut rng);
     let seen: Vec<Point3> = samples
         .par_iter()
+        .filter(|&&(p, t)| {
+            let normal = truth.triangle_normal(t);
+            frames.iter().any(|f| seen_by(f, &p, &normal))
+        })
         .map(|&(p, _)| p)
-        .filter(|p| frames.iter().any(|f| seen_by(f, p)))
         .collect();
     let index = PointIndex::new(points);
     let completeness_mm = if seen.is_empty() || index.is_empty() {
@@ -109,7 +112,13 @@ pub fn extraction_metrics(
     surface_metrics(&points, truth, frames)
 }
 
-fn seen_by(frame: &Frame, p: &Point3) -> bool {
+fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
+    // The back of a surface is never seen, even where its depth matches the front (the
+    // underside of an object next to its visible bottom edge).
+    let to_camera = frame.world_from_camera.translation.vector - p.coords;
+    if normal.dot(&to_camera) <= 0.0 {
+        return false;
+    }
     let in_camera = frame.world_from_camera.inverse_transform_point(p);
     let Some((u, v)) = frame.intrinsics.project(&in_camera) else {
         return false;

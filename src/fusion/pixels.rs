@@ -1,31 +1,35 @@
 //! Per-pixel measurement variance σ²_sens (eq. 7–9) of one frame, with the incidence angle θ
-//! of eq. 9 estimated from the depth image: the pixel's neighbours are back-projected, the
-//! cross product of the two tangent differences is the surface normal, and θ is its angle to
-//! the viewing ray.
+//! of eq. 9 estimated from the depth image itself.
 //!
-//! Central differences over [`NORMAL_STEP_PX`] pixels are used where both neighbours are usable; at a depth edge (a
-//! neighbour missing, outside the mask, or more than [`EDGE_JUMP_RATIO`] × depth away) the
-//! one-sided difference toward the surface the pixel belongs to is used instead, so the
-//! silhouette of an object in front of the table is not mistaken for a grazing surface.
+//! The normal comes from back-projected points, but not from single neighbouring pixels:
+//! eq. 9 gives millimetres of depth noise at 50–65° incidence, and over a one-pixel baseline
+//! (≈ 0.4 mm at 0.4 m) that noise turns the normal at random, so whole side faces would be
+//! dropped as "grazing". Instead each pixel's neighbourhood is summarised by the centroid of
+//! the back-projected object pixels in a (2R+1)² window ([`WINDOW_RADIUS_PX`], from integral
+//! images, O(1) per pixel), and the tangents are differences of the centroids
+//! [`STEP_PX`] pixels left/right and up/down. Centroids are averages of real surface points,
+//! so a window cut by the mask edge still lies on the surface: silhouettes are not mistaken
+//! for grazing surfaces. A neighbour centroid whose depth is more than [`EDGE_JUMP_RATIO`] ×
+//! depth away belongs to another surface; the one-sided difference is used instead.
 
 use super::FusionConfig;
 use crate::camera::Frame;
 use rayon::prelude::*;
 
-/// Depth jump, relative to the pixel's depth, that separates two surfaces (1 cm at 0.5 m).
-/// A real surface only jumps that much between neighbouring pixels beyond ≈ 87° incidence,
-/// which the noise model drops anyway.
-const EDGE_JUMP_RATIO: f32 = 0.02;
+/// Depth jump, relative to the pixel's depth, that separates two surfaces (≈ 1.7 cm at
+/// 0.42 m between centroids [`STEP_PX`] apart: only beyond ≈ 83° incidence, which the noise
+/// model drops anyway, does one surface change that much).
+const EDGE_JUMP_RATIO: f64 = 0.04;
 
-/// Baseline of the depth differences, pixels. Per-pixel depth noise (≈ 0.3 mm) over a
-/// one-pixel baseline (≈ 0.4 mm at 0.4 m) would tilt the estimated normal by tens of
-/// degrees and drop good pixels as grazing; three pixels cut that error threefold while
-/// staying well inside the curvature of a tabletop object. Falls back to one pixel near
-/// edges and thin parts.
-const NORMAL_STEP_PX: isize = 3;
+/// Half-size of the averaging window, pixels (11×11 ≈ 4.6 mm at 0.42 m: noise on the
+/// centroid falls elevenfold, curvature of tabletop objects barely shows).
+const WINDOW_RADIUS_PX: usize = 5;
 
-/// What one frame contributes: for every pixel, its depth and σ²_sens, or NaN variance when
-/// the pixel is not fused (outside the mask, no depth, out of range, or dropped).
+/// Distance between the centroids whose difference is a tangent, pixels.
+const STEP_PX: usize = 5;
+
+/// What one frame contributes: for every pixel, σ²_sens, or NaN when the pixel is not fused
+/// (outside the mask, no depth, out of range, or dropped).
 pub(crate) struct PixelMeasurements {
     /// Row-major σ²_sens in m²; NaN = not used.
     pub variance_m2: Vec<f32>,
@@ -36,74 +40,130 @@ pub(crate) struct PixelMeasurements {
     pub dropped: usize,
 }
 
+/// Summed-area tables of the back-projected usable points over a pixel rectangle.
+struct Integral {
+    x0: usize,
+    y0: usize,
+    w: usize,
+    h: usize,
+    /// (w + 1) × (h + 1) entries of [count, Σx, Σy, Σz].
+    sums: Vec<[f64; 4]>,
+}
+
+impl Integral {
+    fn build(points: &[Option<[f64; 3]>], width: usize, bbox: [usize; 4]) -> Self {
+        let [x0, y0, x1, y1] = bbox;
+        let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
+        let mut sums = vec![[0.0f64; 4]; (w + 1) * (h + 1)];
+        for y in 0..h {
+            let mut row = [0.0f64; 4];
+            for x in 0..w {
+                if let Some(p) = points[(y0 + y) * width + x0 + x] {
+                    row[0] += 1.0;
+                    row[1] += p[0];
+                    row[2] += p[1];
+                    row[3] += p[2];
+                }
+                let above = sums[y * (w + 1) + x + 1];
+                sums[(y + 1) * (w + 1) + x + 1] = std::array::from_fn(|c| above[c] + row[c]);
+            }
+        }
+        Integral { x0, y0, w, h, sums }
+    }
+
+    /// Centroid of the usable points in the window of radius `r` around image pixel
+    /// `(px, py)`, if it holds at least a quarter of a full window.
+    fn centroid(&self, px: isize, py: isize, r: usize) -> Option<[f64; 3]> {
+        let r = r as isize;
+        let lx = (px - r - self.x0 as isize).max(0) as usize;
+        let ly = (py - r - self.y0 as isize).max(0) as usize;
+        let hx = (px + r + 1 - self.x0 as isize).min(self.w as isize);
+        let hy = (py + r + 1 - self.y0 as isize).min(self.h as isize);
+        if hx <= lx as isize || hy <= ly as isize {
+            return None;
+        }
+        let (hx, hy) = (hx as usize, hy as usize);
+        let at = |x: usize, y: usize| &self.sums[y * (self.w + 1) + x];
+        let s: [f64; 4] =
+            std::array::from_fn(|c| at(hx, hy)[c] - at(lx, hy)[c] - at(hx, ly)[c] + at(lx, ly)[c]);
+        let full = ((2 * r + 1) * (2 * r + 1)) as f64;
+        (s[0] >= 0.25 * full).then(|| [s[1] / s[0], s[2] / s[0], s[3] / s[0]])
+    }
+}
+
 /// Computes σ²_sens for every pixel of `frame` (already validated).
 pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements {
     let k = &frame.intrinsics;
     let (width, height) = (k.width as usize, k.height as usize);
     let depth = &frame.depth.depth_m;
     let mask = frame.mask.as_ref().map(|m| &m.object);
-    let (min_d, max_d) = (config.min_depth_m as f32, config.max_depth_m as f32);
-    let usable = |i: usize| -> Option<f32> {
-        if let Some(mask) = mask {
-            if !mask[i] {
+    let (min_d, max_d) = (config.min_depth_m, config.max_depth_m);
+    let points: Vec<Option<[f64; 3]>> = (0..width * height)
+        .into_par_iter()
+        .map(|i| {
+            if mask.is_some_and(|m| !m[i]) {
                 return None;
             }
-        }
-        let d = depth[i];
-        (d.is_finite() && d >= min_d && d <= max_d).then_some(d)
-    };
-    let (fx, fy, cx, cy) = (k.fx as f32, k.fy as f32, k.cx as f32, k.cy as f32);
-    let noise = config.noise;
+            let d = depth[i] as f64;
+            if !(d.is_finite() && d >= min_d && d <= max_d) {
+                return None;
+            }
+            let (x, y) = ((i % width) as f64, (i / width) as f64);
+            Some([(x - k.cx) / k.fx * d, (y - k.cy) / k.fy * d, d])
+        })
+        .collect();
     let mut variance_m2 = vec![f32::NAN; width * height];
+    let Some(bbox) = bounding_box(&points, width, height) else {
+        return PixelMeasurements {
+            variance_m2,
+            used: 0,
+            dropped: 0,
+        };
+    };
+    let integral = Integral::build(&points, width, bbox);
+    let noise = config.noise;
+    let (r, s) = (WINDOW_RADIUS_PX, STEP_PX as isize);
     let counts: Vec<(usize, usize)> = variance_m2
         .par_chunks_mut(width)
         .enumerate()
         .map(|(y, row)| {
             let (mut used, mut dropped) = (0usize, 0usize);
-            for (x, out) in row.iter_mut().enumerate() {
-                let i = y * width + x;
-                let Some(d) = usable(i) else { continue };
-                let neighbour = |nx: isize, ny: isize, step: isize| -> Option<f32> {
-                    if nx < 0 || ny < 0 || nx as usize >= width || ny as usize >= height {
-                        return None;
-                    }
-                    let nd = usable(ny as usize * width + nx as usize)?;
-                    ((nd - d).abs() <= EDGE_JUMP_RATIO * d * step as f32).then_some(nd)
+            if y < bbox[1] || y > bbox[3] {
+                return (0, 0);
+            }
+            for x in bbox[0]..=bbox[2] {
+                let Some(p) = points[y * width + x] else {
+                    continue;
                 };
-                let back = |px: f32, py: f32, z: f32| [(px - cx) / fx * z, (py - cy) / fy * z, z];
+                let d = p[2];
                 let (xi, yi) = (x as isize, y as isize);
-                let tangent = |a: Option<(isize, isize, f32)>, b: Option<(isize, isize, f32)>| {
-                    let p = |(px, py, z): (isize, isize, f32)| back(px as f32, py as f32, z);
-                    match (a, b) {
-                        (Some(a), Some(b)) => Some(sub(p(b), p(a))),
-                        (None, Some(b)) => Some(sub(p(b), p((xi, yi, d)))),
-                        (Some(a), None) => Some(sub(p((xi, yi, d)), p(a))),
-                        (None, None) => None,
-                    }
+                let centre = integral.centroid(xi, yi, r).unwrap_or(p);
+                let near = |c: [f64; 3]| (c[2] - d).abs() <= EDGE_JUMP_RATIO * d;
+                let at = |dx: isize, dy: isize| {
+                    integral.centroid(xi + dx, yi + dy, r).filter(|c| near(*c))
                 };
-                let tangents = |s: isize| {
-                    let left = neighbour(xi - s, yi, s).map(|z| (xi - s, yi, z));
-                    let right = neighbour(xi + s, yi, s).map(|z| (xi + s, yi, z));
-                    let up = neighbour(xi, yi - s, s).map(|z| (xi, yi - s, z));
-                    let down = neighbour(xi, yi + s, s).map(|z| (xi, yi + s, z));
-                    Some((tangent(left, right)?, tangent(up, down)?))
+                let tangent = |a: Option<[f64; 3]>, b: Option<[f64; 3]>| match (a, b) {
+                    (Some(a), Some(b)) => Some(sub(b, a)),
+                    (None, Some(b)) => Some(sub(b, centre)),
+                    (Some(a), None) => Some(sub(centre, a)),
+                    (None, None) => None,
                 };
-                let Some((du, dv)) = tangents(NORMAL_STEP_PX).or_else(|| tangents(1)) else {
+                let du = tangent(at(-s, 0), at(s, 0));
+                let dv = tangent(at(0, -s), at(0, s));
+                let (Some(du), Some(dv)) = (du, dv) else {
                     dropped += 1;
                     continue;
                 };
                 let n = cross(du, dv);
-                let ray = back(x as f32, y as f32, 1.0);
                 let n_norm = norm(n);
-                let ray_norm = norm(ray);
                 if n_norm.is_nan() || n_norm <= 0.0 {
                     dropped += 1;
                     continue;
                 }
-                let cos = (dot(n, ray).abs() / (n_norm * ray_norm)).min(1.0);
-                match noise.variance_m2(d as f64, (cos as f64).acos()) {
+                let cos = (dot(n, p).abs() / (n_norm * norm(p))).min(1.0);
+                match noise.variance_m2(d, cos.acos()) {
                     Some(v) => {
-                        *out = v as f32;
+                        row[x] = v as f32;
                         used += 1;
                     }
                     None => dropped += 1,
@@ -122,11 +182,31 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
     }
 }
 
-fn sub(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+/// `[x0, y0, x1, y1]` (inclusive) of the usable pixels.
+fn bounding_box(points: &[Option<[f64; 3]>], width: usize, height: usize) -> Option<[usize; 4]> {
+    let rows: Vec<Option<(usize, usize)>> = (0..height)
+        .into_par_iter()
+        .map(|y| {
+            let row = &points[y * width..(y + 1) * width];
+            let first = row.iter().position(Option::is_some)?;
+            let last = row.iter().rposition(Option::is_some)?;
+            Some((first, last))
+        })
+        .collect();
+    let y0 = rows.iter().position(Option::is_some)?;
+    let y1 = rows.iter().rposition(Option::is_some)?;
+    let (x0, x1) = rows
+        .iter()
+        .flatten()
+        .fold((usize::MAX, 0), |(lo, hi), &(a, b)| (lo.min(a), hi.max(b)));
+    Some([x0, y0, x1, y1])
+}
+
+fn sub(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [a[0] - b[0], a[1] - b[1], a[2] - b[2]]
 }
 
-fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
+fn cross(a: [f64; 3], b: [f64; 3]) -> [f64; 3] {
     [
         a[1] * b[2] - a[2] * b[1],
         a[2] * b[0] - a[0] * b[2],
@@ -134,11 +214,11 @@ fn cross(a: [f32; 3], b: [f32; 3]) -> [f32; 3] {
     ]
 }
 
-fn dot(a: [f32; 3], b: [f32; 3]) -> f32 {
+fn dot(a: [f64; 3], b: [f64; 3]) -> f64 {
     a[0] * b[0] + a[1] * b[1] + a[2] * b[2]
 }
 
-fn norm(a: [f32; 3]) -> f32 {
+fn norm(a: [f64; 3]) -> f64 {
     dot(a, a).sqrt()
 }
 
