@@ -375,3 +375,63 @@ fn keypoint_noise_has_the_configured_spread_and_off_image_keypoints_are_omitted(
     let sigma = (squares / (2.0 * runs as f64)).sqrt();
     assert!((sigma - 2.0).abs() < 0.24, "σ = {sigma:.3} px");
 }
+
+#[test]
+fn bad_scene_parameters_are_errors() {
+    let spec = SceneSpec {
+        class: "cup".into(),
+        instance: 1,
+        seed: 0,
+        yaw_rad: 0.0,
+        scale: 1.0,
+    };
+    let bad_noise = RenderConfig {
+        keypoint_noise_px: f64::NAN,
+        ..config(true)
+    };
+    assert!(matches!(
+        render_scene(&spec, &bad_noise),
+        Err(keygrasp::sim::SimError::BadParameter(_))
+    ));
+    let huge = Intrinsics {
+        width: 100_000,
+        height: 100_000,
+        ..small()
+    };
+    let err = render_scene(
+        &spec,
+        &RenderConfig {
+            intrinsics: huge,
+            ..config(true)
+        },
+    )
+    .unwrap_err();
+    assert!(err.to_string().contains("100000×100000"), "{err}");
+    let zero = Intrinsics { fx: 0.0, ..small() };
+    assert!(matches!(
+        render_scene(
+            &spec,
+            &RenderConfig {
+                intrinsics: zero,
+                ..config(true)
+            }
+        ),
+        Err(keygrasp::sim::SimError::Camera(_))
+    ));
+    assert!(render_scene(
+        &SceneSpec {
+            yaw_rad: f64::INFINITY,
+            ..spec.clone()
+        },
+        &config(true)
+    )
+    .is_err());
+    assert!(render_scene(
+        &SceneSpec {
+            instance: 9,
+            ..spec
+        },
+        &config(true)
+    )
+    .is_err());
+}

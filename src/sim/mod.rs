@@ -95,7 +95,7 @@ pub struct SimObject {
 }
 
 impl SimObject {
-    /// The part label of a triangle.
+    /// The part label of a triangle. Panics if `triangle` is not a triangle of the mesh.
     pub fn part_name(&self, triangle: usize) -> &str {
         &self.parts[self.triangle_part[triangle] as usize].name
     }

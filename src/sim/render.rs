@@ -154,7 +154,7 @@ impl<'a> Renderer<'a> {
                 best = Some(Hit {
                     depth_m: hit.time_of_impact,
                     normal,
-                    part: Some(self.object.triangle_part[t]),
+                    part: Some(self.object.triangle_part.get(t).copied().unwrap_or(0)),
                 });
             }
         }

@@ -66,6 +66,9 @@ fn framing_poses(target: &Point3, object: &SimObject, k: &Intrinsics) -> [Isomet
     poses
 }
 
+/// Largest image a scene renders (4096 × 4096): four such frames already take ~1 GB.
+const MAX_PIXELS: usize = 4096 * 4096;
+
 /// Builds and renders the scene of `spec`; deterministic for `spec.seed`.
 pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, SimError> {
     if !(spec.scale.is_finite() && spec.scale >= SCALE_RANGE.0 && spec.scale <= SCALE_RANGE.1) {
@@ -81,6 +84,18 @@ pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, Si
         )));
     }
     config.intrinsics.validate()?;
+    if config.intrinsics.pixel_count() > MAX_PIXELS {
+        return Err(SimError::BadParameter(format!(
+            "{}×{} images are larger than the {MAX_PIXELS} pixels a scene renders",
+            config.intrinsics.width, config.intrinsics.height
+        )));
+    }
+    if !(config.keypoint_noise_px.is_finite() && config.keypoint_noise_px >= 0.0) {
+        return Err(SimError::BadParameter(format!(
+            "keypoint noise {} px must be finite and non-negative",
+            config.keypoint_noise_px
+        )));
+    }
     let table = Plane::table_z0();
     let world_from_object = Isometry3::rotation(Vector3::z() * spec.yaw_rad);
     let object = make_instance(&spec.class, spec.instance)?.placed(&world_from_object, spec.scale);
