@@ -2,7 +2,9 @@
 //! masses; mass properties of known solids; task regions name real parts.
 
 use keygrasp::geometry::{Isometry3, Point3, TriMesh, Vector3};
-use keygrasp::sim::{self, make_instance, mass_properties, task_region, CLASSES, INSTANCES};
+use keygrasp::sim::{
+    self, make_instance, mass_properties, task_region, CLASSES, INSTANCES, MAX_INSTANCES,
+};
 
 fn expected_keypoints(class: &str) -> &'static [&'static str] {
     match class {
@@ -30,8 +32,10 @@ fn mass_range_kg(class: &str) -> (f64, f64) {
 
 #[test]
 fn every_instance_is_a_valid_labelled_solid() {
+    // the four tabled instances and four blended ones (plus the last one there is)
+    let instances: Vec<u32> = (0..INSTANCES + 4).chain([MAX_INSTANCES - 1]).collect();
     for class in CLASSES {
-        for instance in 0..INSTANCES {
+        for &instance in &instances {
             let o = make_instance(class, instance).unwrap();
             let m = &o.mesh;
             let tag = format!("{class} {instance}");
@@ -108,9 +112,16 @@ fn instances_differ_and_unknowns_are_errors() {
         Err(sim::SimError::UnknownClass(_))
     ));
     assert!(matches!(
-        make_instance("cup", INSTANCES),
+        make_instance("cup", MAX_INSTANCES),
         Err(sim::SimError::UnknownInstance { .. })
     ));
+    // blended instances are deterministic and differ from each other
+    for class in CLASSES {
+        let a = make_instance(class, INSTANCES).unwrap();
+        assert_eq!(a, make_instance(class, INSTANCES).unwrap());
+        let b = make_instance(class, INSTANCES + 1).unwrap();
+        assert_ne!(a.mesh.vertices, b.mesh.vertices, "{class}");
+    }
 }
 
 #[test]

@@ -17,6 +17,7 @@ const RIM_BAND_M: f64 = 0.012;
 const HANDLE_INSET_M: f64 = 0.0015;
 
 /// Shape parameters of one cup instance (metres).
+#[derive(Clone)]
 struct CupParams {
     height: f64,
     top_radius: f64,
@@ -90,12 +91,14 @@ const CUPS: [CupParams; 4] = [
     },
 ];
 
-/// Number of tabled instances.
-pub(super) const INSTANCES: u32 = CUPS.len() as u32;
+super::blendable!(CupParams {
+    height, top_radius, bottom_radius, wall, base, handle_reach, handle_half_span, handle_z,
+    handle_thickness, handle_width,
+} keep {});
 
-/// Builds cup `instance` (< [`INSTANCES`]), axis on z, handle toward +x.
+/// Builds cup `instance`, axis on z, handle toward +x.
 pub(super) fn build(instance: u32) -> Built {
-    let p = &CUPS[instance as usize];
+    let p = &super::pick(&CUPS, "cup", instance, CupParams::blend);
     let (body, rim, inside, base, handle) = (0u16, 1u16, 2u16, 3u16, 4u16);
     let outer = |z: f64| p.bottom_radius + (p.top_radius - p.bottom_radius) * z / p.height;
     let inner = |z: f64| outer(z) - p.wall;

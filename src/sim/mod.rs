@@ -30,8 +30,50 @@ pub const CLASSES: [&str; 6] = ["cup", "hammer", "screwdriver", "brush", "dustpa
 /// The instance whose exemplars train the shipped task models; evaluation uses 1, 2, 3.
 pub const TRAINING_INSTANCE: u32 = 0;
 
-/// Instances 0..INSTANCES exist for every class.
+/// Instances 0..INSTANCES of every class are hand-tabled (0 trains, 1–3 evaluate).
 pub const INSTANCES: u32 = 4;
+
+/// Instances INSTANCES..MAX_INSTANCES are further unseen ones, each a blend of two of the
+/// evaluation instances 1–3 (every dimension interpolated with one weight in [0.2, 0.8],
+/// materials taken from the nearer of the two), chosen deterministically from the class
+/// and the instance number.
+pub const MAX_INSTANCES: u32 = 100;
+
+/// Gives a parameter struct `blend(a, b, w)`: the listed fields interpolated, the `keep`
+/// fields (materials) copied from `a`.
+macro_rules! blendable {
+    ($t:ident { $($f:ident),* $(,)? } keep { $($k:ident),* $(,)? }) => {
+        impl $t {
+            fn blend(a: &Self, b: &Self, w: f64) -> Self {
+                Self { $($f: a.$f + (b.$f - a.$f) * w,)* $($k: a.$k,)* }
+            }
+        }
+    };
+}
+pub(crate) use blendable;
+
+/// Parameters of `instance` from a class's table: the row itself for tabled instances,
+/// beyond them a blend of two evaluation rows (see [`MAX_INSTANCES`]).
+fn pick<T: Clone>(table: &[T], class: &str, instance: u32, blend: impl Fn(&T, &T, f64) -> T) -> T {
+    if let Some(row) = table.get(instance as usize) {
+        return row.clone();
+    }
+    use rand::{Rng, SeedableRng};
+    let salt = class.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(salt ^ u64::from(instance));
+    let first = rng.random_range(1..table.len());
+    let second = 1 + (first - 1 + rng.random_range(1..table.len() - 1)) % (table.len() - 1);
+    let w: f64 = rng.random_range(0.2..0.8);
+    // materials come from the row the blend is nearer to
+    let (a, b, w) = if w <= 0.5 {
+        (first, second, w)
+    } else {
+        (second, first, 1.0 - w)
+    };
+    blend(&table[a], &table[b], w)
+}
 
 /// Why a synthetic object or scene could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -40,7 +82,7 @@ pub enum SimError {
     #[error("unknown object class {0:?} (known: cup, hammer, screwdriver, brush, dustpan, spoon)")]
     UnknownClass(String),
     /// The class has no such instance.
-    #[error("class {class:?} has no instance {instance} (instances 0..{INSTANCES})")]
+    #[error("class {class:?} has no instance {instance} (instances 0..{MAX_INSTANCES})")]
     UnknownInstance {
         /// The class.
         class: String,
@@ -173,7 +215,7 @@ pub fn make_instance(class: &str, instance: u32) -> Result<SimObject, SimError> 
     if !CLASSES.contains(&class) {
         return Err(SimError::UnknownClass(class.to_string()));
     }
-    if instance >= INSTANCES.min(cup::INSTANCES).min(tools::INSTANCES) {
+    if instance >= MAX_INSTANCES {
         return Err(SimError::UnknownInstance {
             class: class.to_string(),
             instance,

@@ -53,6 +53,7 @@ fn line(a: Point3, b: Point3, steps: usize) -> Vec<Point3> {
 }
 
 /// Screwdriver: handle length and radius, optional mid-handle bulge, shaft length and radius.
+#[derive(Clone)]
 struct Screwdriver {
     handle_len: f64,
     handle_radius: f64,
@@ -99,6 +100,7 @@ const SCREWDRIVERS: [Screwdriver; 4] = [
 
 /// Hammer: handle length and half-width (y) / half-height (z) at the grip, head length
 /// (y), width (x) and height (z).
+#[derive(Clone)]
 struct Hammer {
     handle_len: f64,
     half_width: f64,
@@ -149,6 +151,7 @@ const HAMMERS: [Hammer; 4] = [
 ];
 
 /// Brush: handle length, half-width, half-height; block length (x), width (y), height (z).
+#[derive(Clone)]
 struct Brush {
     handle_len: f64,
     half_width: f64,
@@ -195,6 +198,7 @@ const BRUSHES: [Brush; 4] = [
 
 /// Dustpan: pan depth (x), width (y), back-wall height, front height of the side walls,
 /// wall thickness; handle length, half-width, half-height.
+#[derive(Clone)]
 struct Dustpan {
     depth: f64,
     width: f64,
@@ -251,6 +255,7 @@ const DUSTPANS: [Dustpan; 4] = [
 
 /// Spoon: bowl half-width (y), elongation (x / y), depth, wall; handle length, half-width
 /// at the end, half-thickness.
+#[derive(Clone)]
 struct Spoon {
     bowl_half_width: f64,
     elongation: f64,
@@ -305,12 +310,25 @@ const SPOONS: [Spoon; 4] = [
     },
 ];
 
-/// Number of tabled instances per tool class.
-pub(super) const INSTANCES: u32 = 4;
+super::blendable!(Screwdriver {
+    handle_len, handle_radius, bulge, shaft_len, shaft_radius,
+} keep { handle_density });
+super::blendable!(Hammer {
+    handle_len, half_width, half_height, taper, head_len, head_w, head_h,
+} keep {});
+super::blendable!(Brush {
+    handle_len, half_width, half_height, block_len, block_w, block_h,
+} keep {});
+super::blendable!(Dustpan {
+    depth, width, back_h, front_h, wall, handle_len, half_width, half_height,
+} keep {});
+super::blendable!(Spoon {
+    bowl_half_width, elongation, bowl_depth, wall, handle_len, half_width, half_thickness,
+} keep { density });
 
 /// Builds screwdriver `instance`.
 pub(super) fn screwdriver(instance: u32) -> Built {
-    let p = &SCREWDRIVERS[instance as usize];
+    let p = &super::pick(&SCREWDRIVERS, "screwdriver", instance, Screwdriver::blend);
     let (handle, shaft, tip) = (0u16, 1u16, 2u16);
     let (r, l) = (p.handle_radius, p.handle_len);
     // Built along z (lathe axis), then laid along +x resting on the table.
@@ -387,7 +405,7 @@ pub(super) fn screwdriver(instance: u32) -> Built {
 /// Builds hammer `instance`: steel head with its long axis along y, wooden handle along x
 /// rising slightly from the butt on the table to the head's mid-height.
 pub(super) fn hammer(instance: u32) -> Built {
-    let p = &HAMMERS[instance as usize];
+    let p = &super::pick(&HAMMERS, "hammer", instance, Hammer::blend);
     let (handle, head) = (0u16, 1u16);
     let butt = Point3::new(0.0, 0.0, p.half_height);
     let neck = Point3::new(p.handle_len, 0.0, 0.5 * p.head_h);
@@ -442,7 +460,7 @@ pub(super) fn hammer(instance: u32) -> Built {
 /// Builds brush `instance`: a block of bristles standing on the table, a handle sticking
 /// out of its back face in the upper part.
 pub(super) fn brush(instance: u32) -> Built {
-    let p = &BRUSHES[instance as usize];
+    let p = &super::pick(&BRUSHES, "brush", instance, Brush::blend);
     let (handle, head) = (0u16, 1u16);
     let z = 0.7 * p.block_h;
     let start = Point3::new(0.0, 0.0, z);
@@ -475,7 +493,7 @@ pub(super) fn brush(instance: u32) -> Built {
 /// Builds dustpan `instance`: floor plate, back wall, two side walls falling toward the
 /// open front, and a handle out of the back wall.
 pub(super) fn dustpan(instance: u32) -> Built {
-    let p = &DUSTPANS[instance as usize];
+    let p = &super::pick(&DUSTPANS, "dustpan", instance, Dustpan::blend);
     let (handle, pan) = (0u16, 1u16);
     let (w, t) = (p.width, p.wall);
     let x0 = p.handle_len;
@@ -523,7 +541,7 @@ pub(super) fn dustpan(instance: u32) -> Built {
 /// Builds spoon `instance`: a hollow elongated bowl resting on its bottom, and a flat
 /// handle sloping from just under the rim at the back of the bowl down to the table.
 pub(super) fn spoon(instance: u32) -> Built {
-    let p = &SPOONS[instance as usize];
+    let p = &super::pick(&SPOONS, "spoon", instance, Spoon::blend);
     let (handle, bowl) = (0u16, 1u16);
     let (a, d, wall, e) = (p.bowl_half_width, p.bowl_depth, p.wall, p.elongation);
     let arc = 16;
