@@ -16,7 +16,7 @@ pub struct Args {
     /// Object class: cup, hammer, screwdriver, brush, dustpan or spoon.
     #[arg(long)]
     class: String,
-    /// Instance of the class (0 trains the shipped models; 1–3 are for evaluation).
+    /// Instance of the class (0 trains the shipped models; 1–3 evaluate; 4–99 are blends of 1–3).
     #[arg(long, default_value_t = 1)]
     instance: u32,
     /// Seed of the depth and keypoint noise.

@@ -7,10 +7,12 @@
 //!
 //! Departures from the paper: the objects are procedural (the paper used real ones), so
 //! each class has parametric instances that vary in size, proportions and handle shape as
-//! in Fig. 1 and 2(a); instance 0 trains the shipped models and 1–3 are unseen. Each object
-//! is a union of closed solids in its own frame: resting on z = 0, its bounding box centred
-//! on x = y = 0; tools lie along x with the handle toward −x. Where each keypoint sits is
-//! written in [`cup`] and [`tools`].
+//! in Fig. 1 and 2(a); instance 0 trains the shipped models, 1–3 are unseen, and 4–99 are
+//! further unseen blends of 1–3. Each object is a union of closed solids in its own frame:
+//! resting on z = 0, its bounding box centred on x = y = 0; tools lie along x with the
+//! handle toward −x. Where each keypoint sits is written in the headers of `cup.rs` and
+//! `tools.rs`. Walls are at least 4 mm thick (a real spoon's 1–2 mm would not survive 2 mm
+//! voxels), which makes the steel spoons heavier (90–180 g) than real ones.
 
 mod cup;
 mod render;
