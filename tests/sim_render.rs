@@ -428,7 +428,7 @@ fn bad_scene_parameters_are_errors() {
     .is_err());
     assert!(render_scene(
         &SceneSpec {
-            instance: 9,
+            instance: keygrasp::sim::MAX_INSTANCES,
             ..spec
         },
         &config(true)
