@@ -46,7 +46,7 @@ pub const MAX_INSTANCES: u32 = 100;
 macro_rules! blendable {
     ($t:ident { $($f:ident),* $(,)? } keep { $($k:ident),* $(,)? }) => {
         impl $t {
-            fn blend(a: &Self, b: &Self, w: f64) -> Self {
+            pub(super) fn blend(a: &Self, b: &Self, w: f64) -> Self {
                 Self { $($f: a.$f + (b.$f - a.$f) * w,)* $($k: a.$k,)* }
             }
         }
