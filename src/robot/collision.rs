@@ -1,0 +1,149 @@
+//! The URDF's primitive collision shapes and the one query the arm needs of them: how far a
+//! shape's lowest point is above a plane. That is exact for spheres, boxes, cylinders and
+//! capsules (the plane's support point of each), so the table check needs no mesh.
+
+use crate::geometry::{Isometry3, Plane, Vector3};
+
+/// A collision primitive in its own frame (URDF conventions: centred on the origin,
+/// cylinders and capsules along z).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum Primitive {
+    /// A sphere of the given radius.
+    Sphere {
+        /// Radius, metres.
+        radius_m: f64,
+    },
+    /// A solid box.
+    Box {
+        /// Half the edge lengths along x, y, z, metres.
+        half_extents_m: Vector3,
+    },
+    /// A solid cylinder along z.
+    Cylinder {
+        /// Radius, metres.
+        radius_m: f64,
+        /// Length along z, metres.
+        length_m: f64,
+    },
+    /// A cylinder along z with hemispherical caps (length excludes the caps).
+    Capsule {
+        /// Radius, metres.
+        radius_m: f64,
+        /// Length of the cylindrical part along z, metres.
+        length_m: f64,
+    },
+}
+
+impl Primitive {
+    /// Signed distance from `plane` to the shape's lowest point (along the plane normal):
+    /// negative when the shape reaches through the plane. `plane_frame_from_shape` places the
+    /// shape in the frame the plane is expressed in.
+    pub fn clearance_to_plane_m(&self, plane_frame_from_shape: &Isometry3, plane: &Plane) -> f64 {
+        let centre = plane_frame_from_shape.translation.vector;
+        let centre_height_m = plane.normal.dot(&centre) - plane.offset_m;
+        // The plane normal expressed in the shape frame: its components are the cosines the
+        // support distance needs.
+        let normal_in_shape = plane_frame_from_shape
+            .rotation
+            .inverse_transform_vector(&plane.normal);
+        let extent_m = match *self {
+            Primitive::Sphere { radius_m } => radius_m,
+            Primitive::Box { half_extents_m } => half_extents_m.dot(&normal_in_shape.abs()),
+            Primitive::Cylinder { radius_m, length_m } => {
+                let along = normal_in_shape.z.abs();
+                let across = (1.0 - along * along).max(0.0).sqrt();
+                0.5 * length_m * along + radius_m * across
+            }
+            Primitive::Capsule { radius_m, length_m } => {
+                0.5 * length_m * normal_in_shape.z.abs() + radius_m
+            }
+        };
+        centre_height_m - extent_m
+    }
+
+    /// Builds a primitive from a URDF geometry; `Ok(None)` for a mesh (not a primitive),
+    /// `Err` with a description when a size is not a positive finite number.
+    pub(crate) fn from_urdf(geometry: &urdf_rs::Geometry) -> Result<Option<Primitive>, String> {
+        let positive = |name: &str, v: f64| {
+            if v.is_finite() && v > 0.0 {
+                Ok(v)
+            } else {
+                Err(format!("{name} {v} is not a positive finite length"))
+            }
+        };
+        Ok(Some(match geometry {
+            urdf_rs::Geometry::Sphere { radius } => Primitive::Sphere {
+                radius_m: positive("sphere radius", *radius)?,
+            },
+            urdf_rs::Geometry::Box { size } => Primitive::Box {
+                half_extents_m: Vector3::new(
+                    positive("box size x", size[0])?,
+                    positive("box size y", size[1])?,
+                    positive("box size z", size[2])?,
+                ) * 0.5,
+            },
+            urdf_rs::Geometry::Cylinder { radius, length } => Primitive::Cylinder {
+                radius_m: positive("cylinder radius", *radius)?,
+                length_m: positive("cylinder length", *length)?,
+            },
+            urdf_rs::Geometry::Capsule { radius, length } => Primitive::Capsule {
+                radius_m: positive("capsule radius", *radius)?,
+                length_m: positive("capsule length", *length)?,
+            },
+            urdf_rs::Geometry::Mesh { .. } => return Ok(None),
+        }))
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::UnitQuaternion;
+    use nalgebra::Translation3;
+    use std::f64::consts::FRAC_PI_2;
+
+    fn at(x: f64, y: f64, z: f64, rotation: UnitQuaternion) -> Isometry3 {
+        Isometry3::from_parts(Translation3::new(x, y, z), rotation)
+    }
+
+    #[test]
+    fn lowest_points_above_the_table() {
+        let table = Plane::table_z0();
+        let upright = UnitQuaternion::identity();
+        let lying = UnitQuaternion::from_euler_angles(FRAC_PI_2, 0.0, 0.0);
+        let sphere = Primitive::Sphere { radius_m: 0.05 };
+        assert!(
+            (sphere.clearance_to_plane_m(&at(1.0, 2.0, 0.2, upright), &table) - 0.15).abs() < 1e-12
+        );
+        let cylinder = Primitive::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        // Standing: half its length below the centre; lying: its radius.
+        assert!(
+            (cylinder.clearance_to_plane_m(&at(0.0, 0.0, 0.2, upright), &table) - 0.05).abs()
+                < 1e-12
+        );
+        assert!(
+            (cylinder.clearance_to_plane_m(&at(0.0, 0.0, 0.2, lying), &table) - 0.15).abs() < 1e-12
+        );
+        let capsule = Primitive::Capsule {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        assert!(
+            (capsule.clearance_to_plane_m(&at(0.0, 0.0, 0.2, upright), &table) - 0.0).abs() < 1e-12
+        );
+        let cube = Primitive::Box {
+            half_extents_m: Vector3::new(0.1, 0.1, 0.1),
+        };
+        // A cube balanced on an edge reaches down by half its face diagonal.
+        let on_edge = UnitQuaternion::from_euler_angles(std::f64::consts::FRAC_PI_4, 0.0, 0.0);
+        let expected = 0.3 - 0.1 * 2f64.sqrt();
+        assert!(
+            (cube.clearance_to_plane_m(&at(0.0, 0.0, 0.3, on_edge), &table) - expected).abs()
+                < 1e-12
+        );
+        assert!(cube.clearance_to_plane_m(&at(0.0, 0.0, 0.05, upright), &table) < 0.0);
+    }
+}
