@@ -213,3 +213,71 @@ fn the_tcp_comes_from_the_gripper_not_the_urdf() {
     let (dp, dr) = pose_error(&franka_hand_flange_from_tcp(), robot.urdf_flange_from_tcp());
     assert!(dp < 1e-12 && dr < 1e-9);
 }
+
+#[test]
+fn table_check_uses_the_collision_shapes_not_just_the_joint_origins() {
+    let reach = Reachability::new(
+        Arc::new(robot()),
+        default_world_from_base(),
+        franka_hand_flange_from_tcp(),
+    );
+    let mut rng = ChaCha8Rng::seed_from_u64(11);
+    let mut shape_only = 0;
+    for _ in 0..3000 {
+        let q = random_q(&reach.robot, &mut rng);
+        let origins_above = reach
+            .robot
+            .joint_origins(&q)
+            .iter()
+            .all(|p| (reach.world_from_base * p).z >= 0.0);
+        if !origins_above {
+            assert!(
+                !reach.clears_table(&q),
+                "{q:?}: a joint origin is under the table"
+            );
+        } else if !reach.clears_table(&q) {
+            // Then some shape must really reach below z = 0.
+            let frames = reach.robot.chain_frames(&q);
+            let lowest = reach
+                .robot
+                .collisions()
+                .iter()
+                .filter(|c| c.after_joint >= 1 && !c.beyond_flange)
+                .map(|c| {
+                    let pose = reach.world_from_base
+                        * frames.base_from_joint[c.after_joint - 1]
+                        * c.frame_from_shape;
+                    c.shape.clearance_to_plane_m(&pose, &Plane::table_z0())
+                })
+                .fold(f64::INFINITY, f64::min);
+            assert!(lowest < 0.0);
+            shape_only += 1;
+        }
+    }
+    assert!(
+        shape_only > 0,
+        "no posture had only a link's shape under the table"
+    );
+}
+
+#[test]
+fn a_moved_and_turned_base_still_reaches_the_same_world_pose() {
+    // Base beside the table on the world's −y side, its x axis turned toward +y.
+    let world_from_base = Isometry3::from_parts(
+        Translation3::new(0.0, -0.45, 0.0),
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::FRAC_PI_2),
+    );
+    let reach = Reachability::new(
+        Arc::new(robot()),
+        world_from_base,
+        franka_hand_flange_from_tcp(),
+    );
+    let grasp = top_down_at(0.0, 0.0, 0.05);
+    let q = reach
+        .reach_with_pregrasp(&grasp, 0.10)
+        .expect("reachable from the side");
+    let (dp, dr) = pose_error(&grasp, &reach.world_from_tcp(&q));
+    assert!(dp <= POSITION_TOLERANCE_M && dr <= ROTATION_TOLERANCE_RAD);
+    // The object is straight ahead of the turned base, so joint 1 stays near 0.
+    assert!(q[0].abs() < 0.6, "q1 = {}", q[0]);
+}

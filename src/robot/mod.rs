@@ -28,6 +28,9 @@ pub use reach::{default_world_from_base, franka_hand_flange_from_tcp, Approach, 
 
 use std::path::PathBuf;
 
+/// Where the Panda URDF lives under the model store root (`models/`).
+pub const URDF_RELATIVE_PATH: &str = "robots/panda.urdf";
+
 /// The number of actuated joints of the arm.
 pub const DOF: usize = 7;
 
