@@ -3,8 +3,8 @@
 
 use keygrasp::geometry::{Isometry3, Plane, UnitQuaternion, Vector3};
 use keygrasp::robot::{
-    default_world_from_base, franka_hand_flange_from_tcp, ik::pose_error, Reachability, Robot, DOF,
-    POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD,
+    default_world_from_base, franka_hand_flange_from_tcp, ik::pose_error, IkConfig, Reachability,
+    Robot, DOF, POSITION_TOLERANCE_M, ROTATION_TOLERANCE_RAD,
 };
 use nalgebra::Translation3;
 use rand::{Rng, SeedableRng};
@@ -280,4 +280,66 @@ fn a_moved_and_turned_base_still_reaches_the_same_world_pose() {
     assert!(dp <= POSITION_TOLERANCE_M && dr <= ROTATION_TOLERANCE_RAD);
     // The object is straight ahead of the turned base, so joint 1 stays near 0.
     assert!(q[0].abs() < 0.6, "q1 = {}", q[0]);
+}
+
+/// A planner-like grasp candidate: TCP over the object area, approach within ~70° of
+/// straight down, any rotation about it.
+fn candidate(rng: &mut ChaCha8Rng) -> Isometry3 {
+    let down = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), std::f64::consts::PI);
+    let tilt_y = UnitQuaternion::from_axis_angle(&Vector3::y_axis(), rng.random_range(-1.2..1.2));
+    let tilt_x = UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rng.random_range(-1.2..1.2));
+    let spin = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rng.random_range(-3.1..3.1));
+    Isometry3::from_parts(
+        Translation3::new(
+            rng.random_range(-0.15..0.15),
+            rng.random_range(-0.15..0.15),
+            rng.random_range(0.02..0.25),
+        ),
+        tilt_x * tilt_y * down * spin,
+    )
+}
+
+#[test]
+fn fixed_seeds_find_nearly_every_approach_a_random_search_finds() {
+    let reach = Reachability::new(
+        Arc::new(robot()),
+        default_world_from_base(),
+        franka_hand_flange_from_tcp(),
+    );
+    let config = IkConfig::default();
+    let mut rng = ChaCha8Rng::seed_from_u64(3);
+    let (mut ours, mut searched, mut ours_only) = (0, 0, 0);
+    for _ in 0..120 {
+        let grasp = candidate(&mut rng);
+        let found = reach.reach_approach(&grasp, 0.10);
+        if let Some(a) = found {
+            let (dp, dr) = pose_error(&grasp, &reach.world_from_tcp(&a.grasp));
+            assert!(dp <= POSITION_TOLERANCE_M && dr <= ROTATION_TOLERANCE_RAD);
+        }
+        // The comparison: 150 random seeds, each followed by the same local pre-grasp solve.
+        let grasp_target = reach.base_from_flange(&grasp);
+        let pregrasp_target =
+            reach.base_from_flange(&(grasp * Isometry3::translation(0.0, 0.0, -0.10)));
+        let by_search = (0..150).any(|_| {
+            let seed = random_q(&reach.robot, &mut rng);
+            reach
+                .robot
+                .ik_flange_from(&grasp_target, &seed, &config)
+                .filter(|q| reach.clears_table(q))
+                .and_then(|q| reach.robot.ik_flange_from(&pregrasp_target, &q, &config))
+                .is_some_and(|p| reach.clears_table(&p))
+        });
+        ours += found.is_some() as usize;
+        searched += by_search as usize;
+        ours_only += (found.is_some() && !by_search) as usize;
+    }
+    println!("approaches found: fixed seeds {ours}/120, 150 random seeds {searched}/120 ({ours_only} only by ours)");
+    assert!(
+        searched > 80,
+        "the candidates should be mostly reachable: {searched}/120"
+    );
+    assert!(
+        ours as f64 >= 0.95 * searched as f64,
+        "fixed seeds found {ours}, random search {searched}"
+    );
 }

@@ -130,12 +130,14 @@ impl Reachability {
         let grasp_target = self.base_from_flange(world_from_tcp);
         let config = Default::default();
         let mut pregrasp = None;
-        let grasp = self
+        let mut grasp_reachable = false;
+        let forward = self
             .robot
             .ik_flange_where(&grasp_target, None, &config, |q| {
                 if !self.clears_table(q) {
                     return false;
                 }
+                grasp_reachable = true;
                 // Only a local solve from the grasp: a pre-grasp on another branch of the arm
                 // would need a reconfiguration, not a 10 cm retreat.
                 pregrasp = self
@@ -143,10 +145,31 @@ impl Reachability {
                     .ik_flange_from(&pregrasp_target, q, &config)
                     .filter(|p| self.clears_table(p));
                 pregrasp.is_some()
+            });
+        if let (Some(grasp), Some(pregrasp)) = (forward, pregrasp) {
+            return Some(Approach { grasp, pregrasp });
+        }
+        if !grasp_reachable {
+            return None;
+        }
+        // The grasp's seeds all led to postures that could not retreat (typically a joint
+        // at its limit). Search from the other end: a pre-grasp posture that can descend.
+        let mut grasp = None;
+        let pregrasp = self
+            .robot
+            .ik_flange_where(&pregrasp_target, None, &config, |p| {
+                if !self.clears_table(p) {
+                    return false;
+                }
+                grasp = self
+                    .robot
+                    .ik_flange_from(&grasp_target, p, &config)
+                    .filter(|q| self.clears_table(q));
+                grasp.is_some()
             })?;
         Some(Approach {
-            grasp,
-            pregrasp: pregrasp?,
+            grasp: grasp?,
+            pregrasp,
         })
     }
 
