@@ -312,11 +312,123 @@ fn bad_urdfs_say_which_file_and_what_is_wrong() {
     );
 
     // A negative collision radius.
-    let text = our_text().replacen("<sphere radius=\"0.07\"/>", "<sphere radius=\"-0.07\"/>", 1);
+    let text = our_text().replacen("<sphere radius=\"0.04\"/>", "<sphere radius=\"-0.04\"/>", 1);
     let (result, _, _dir) = parse_text(&text);
     let message = result.unwrap_err().to_string();
     assert!(
-        message.contains("panda_link2") && message.contains("-0.07"),
+        message.contains("panda_link7") && message.contains("-0.04"),
         "{message}"
     );
+}
+
+#[test]
+fn fingers_match_franka_hand() {
+    let path = PathBuf::from(FRANKA_DIR).join("panda.urdf");
+    let Ok(reference) = urdf_rs::read_file(&path) else {
+        eprintln!("skipping: {} not readable", path.display());
+        return;
+    };
+    let ours = urdf_rs::read_file(OUR_URDF).expect("our URDF parses");
+    for name in ["panda_finger_joint1", "panda_finger_joint2"] {
+        let find = |robot: &urdf_rs::Robot| {
+            robot
+                .joints
+                .iter()
+                .find(|j| j.name == name)
+                .cloned()
+                .unwrap_or_else(|| panic!("{name} missing"))
+        };
+        let (a, b) = (find(&ours), find(&reference));
+        assert_eq!(a.joint_type, urdf_rs::JointType::Prismatic, "{name}");
+        assert_eq!(a.joint_type, b.joint_type, "{name}");
+        assert_eq!(
+            (a.parent.link, a.child.link),
+            (b.parent.link, b.child.link),
+            "{name}"
+        );
+        assert_eq!(*a.origin.xyz, *b.origin.xyz, "{name} origin");
+        assert_eq!(*a.axis.xyz, *b.axis.xyz, "{name} axis");
+        // 0-40 mm each: an 80 mm opening.
+        assert_eq!((a.limit.lower, a.limit.upper), (0.0, 0.04), "{name} travel");
+        assert_eq!(
+            (a.limit.lower, a.limit.upper),
+            (b.limit.lower, b.limit.upper),
+            "{name}"
+        );
+        assert_eq!(
+            a.mimic.map(|m| m.joint),
+            b.mimic.map(|m| m.joint),
+            "{name} mimic"
+        );
+    }
+}
+
+/// Vertices of a binary STL file (Franka's collision hulls), in the file's frame.
+fn stl_vertices(path: &Path) -> Vec<keygrasp::geometry::Point3> {
+    let bytes = std::fs::read(path).expect("read STL");
+    let count = u32::from_le_bytes(bytes[80..84].try_into().expect("4 bytes")) as usize;
+    assert_eq!(
+        bytes.len(),
+        84 + 50 * count,
+        "{} is a binary STL",
+        path.display()
+    );
+    let float =
+        |at: usize| f32::from_le_bytes(bytes[at..at + 4].try_into().expect("4 bytes")) as f64;
+    (0..count)
+        .flat_map(|t| (0..3).map(move |v| 84 + 50 * t + 12 + 12 * v))
+        .map(|at| keygrasp::geometry::Point3::new(float(at), float(at + 4), float(at + 8)))
+        .collect()
+}
+
+#[test]
+fn our_primitives_enclose_franka_collision_hulls() {
+    let meshes = PathBuf::from(FRANKA_DIR).join("meshes/collision");
+    if !meshes.exists() {
+        eprintln!("skipping: {} not found", meshes.display());
+        return;
+    }
+    let robot = ours();
+    // The hand's shapes are stored relative to link 7; bring them back to the hand frame.
+    let frames = robot.chain_frames(&[0.0; DOF]);
+    let flange_from_hand = robot.urdf_flange_from_tcp() * Isometry3::translation(0.0, 0.0, -0.1034);
+    let link7_from_hand =
+        frames.base_from_joint[6].inverse() * frames.base_from_flange * flange_from_hand;
+    for (link, file) in (0..=7)
+        .map(|i| (format!("panda_link{i}"), format!("link{i}.stl")))
+        .chain([("panda_hand".to_string(), "hand.stl".to_string())])
+    {
+        let shapes: Vec<_> = robot
+            .collisions()
+            .iter()
+            .filter(|c| c.link == link)
+            .map(|c| {
+                let link_from_shape = if link == "panda_hand" {
+                    link7_from_hand.inverse() * c.frame_from_shape
+                } else {
+                    c.frame_from_shape
+                };
+                (link_from_shape, c.shape)
+            })
+            .collect();
+        let vertices = stl_vertices(&meshes.join(&file));
+        let outside_m: Vec<f64> = vertices
+            .iter()
+            .map(|v| {
+                shapes
+                    .iter()
+                    .map(|(pose, shape)| shape.signed_distance_m(&pose.inverse_transform_point(v)))
+                    .fold(f64::INFINITY, f64::min)
+            })
+            .collect();
+        let worst_mm = outside_m.iter().cloned().fold(f64::NEG_INFINITY, f64::max) * 1e3;
+        println!(
+            "{link}: worst of {} hull vertices {worst_mm:.1} mm outside our shapes",
+            vertices.len()
+        );
+        assert!(
+            worst_mm <= 1.0,
+            "{link}: a hull vertex is {worst_mm:.1} mm outside our shapes"
+        );
+    }
 }

@@ -19,21 +19,28 @@
   Hand: mounted at -45 deg about the flange z; TCP 0.1034 m along the hand z;
   fingers prismatic 0-0.04 m each along the closing axis (hand y).
 
-  Collision geometry: simple primitives (cylinders, spheres, boxes) sized by us to
-  enclose each link, not Franka's meshes. They are conservative envelopes for cheap
-  checks (arm against the table plane), not a faithful shape.
+  Collision geometry: simple primitives (cylinders, spheres, boxes), one or two per link:
+  a cylinder around the link's own joint axis and one around the next joint's housing.
+  Their sizes were measured against the bounds of Franka's collision hulls, and
+  tests/robot_model.rs checks that they enclose those hulls to within 1 mm; the meshes
+  themselves are not used. They are envelopes for cheap checks (arm against the table
+  plane), not faithful shapes.
 -->
 <robot name="panda">
   <link name="panda_link0">
     <collision>
-      <origin xyz="-0.04 0 0.07" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.09" length="0.14"/></geometry>
+      <origin xyz="-0.041 0 0.07" rpy="0 0 0"/>
+      <geometry><box size="0.23 0.194 0.142"/></geometry>
     </collision>
   </link>
   <link name="panda_link1">
     <collision>
-      <origin xyz="0 0 -0.1" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.065" length="0.2"/></geometry>
+      <origin xyz="0 0 -0.096" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.192"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0 -0.037 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.184"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint1" type="revolute">
@@ -45,12 +52,12 @@
   </joint>
   <link name="panda_link2">
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.07"/></geometry>
+      <origin xyz="0 0 0.037" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.184"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0 -0.16 0" rpy="1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.2"/></geometry>
+      <origin xyz="0 -0.097 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.194"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint2" type="revolute">
@@ -62,12 +69,12 @@
   </joint>
   <link name="panda_link3">
     <collision>
-      <origin xyz="0 0 -0.06" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.06" length="0.14"/></geometry>
+      <origin xyz="0 0 -0.033" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.176"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.0825 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.065"/></geometry>
+      <origin xyz="0.0825 0.028 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.166"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint3" type="revolute">
@@ -79,12 +86,12 @@
   </joint>
   <link name="panda_link4">
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.065"/></geometry>
+      <origin xyz="0 0 0.028" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.166"/></geometry>
     </collision>
     <collision>
-      <origin xyz="-0.0825 0.08 0" rpy="-1.5707963267948966 0 0"/>
-      <geometry><cylinder radius="0.055" length="0.16"/></geometry>
+      <origin xyz="-0.0825 0.0345 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.179"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint4" type="revolute">
@@ -96,12 +103,12 @@
   </joint>
   <link name="panda_link5">
     <collision>
-      <origin xyz="0 0 -0.13" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.055" length="0.2"/></geometry>
+      <origin xyz="0 0 -0.105" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.32"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <origin xyz="0 0.075 -0.0725" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.255"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint5" type="revolute">
@@ -113,12 +120,12 @@
   </joint>
   <link name="panda_link6">
     <collision>
-      <origin xyz="0 0 0" rpy="0 0 0"/>
-      <geometry><sphere radius="0.06"/></geometry>
+      <origin xyz="0 0 0.006" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.06" length="0.1"/></geometry>
     </collision>
     <collision>
-      <origin xyz="0.044 0 0" rpy="0 1.5707963267948966 0"/>
-      <geometry><cylinder radius="0.05" length="0.09"/></geometry>
+      <origin xyz="0.088 0.0155 0" rpy="1.5707963267948966 0 0"/>
+      <geometry><cylinder radius="0.047" length="0.133"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint6" type="revolute">
@@ -130,8 +137,12 @@
   </joint>
   <link name="panda_link7">
     <collision>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <geometry><cylinder radius="0.05" length="0.13"/></geometry>
+      <origin xyz="0 0 0.0785" rpy="0 0 0"/>
+      <geometry><cylinder radius="0.059" length="0.057"/></geometry>
+    </collision>
+    <collision>
+      <origin xyz="0.055 0.055 0.086" rpy="0 0 0"/>
+      <geometry><sphere radius="0.04"/></geometry>
     </collision>
   </link>
   <joint name="panda_joint7" type="revolute">
@@ -148,11 +159,11 @@
     <parent link="panda_link7"/>
     <child link="panda_link8"/>
   </joint>
-  <!-- Franka Hand: palm box spans the finger carriage, 0 to 0.066 m along the hand z. -->
+  <!-- Franka Hand: one box around the housing, -0.027 to 0.067 m along the hand z. -->
   <link name="panda_hand">
     <collision>
-      <origin xyz="0 0 0.033" rpy="0 0 0"/>
-      <geometry><box size="0.065 0.205 0.066"/></geometry>
+      <origin xyz="0 -0.002 0.02" rpy="0 0 0"/>
+      <geometry><box size="0.066 0.206 0.094"/></geometry>
     </collision>
   </link>
   <joint name="panda_hand_joint" type="fixed">
@@ -168,7 +179,7 @@
     <child link="panda_hand_tcp"/>
   </joint>
   <!-- Fingers: inner pad faces lie on the hand's y = 0 plane when the joint is 0 (closed).
-       Each has a carriage block and a pad block reaching 0.0096 m below the TCP. -->
+       Each has a carriage block and a pad block reaching 0.0105 m below the TCP. -->
   <link name="panda_leftfinger">
     <collision>
       <origin xyz="0 0.016 0.0175" rpy="0 0 0"/>

@@ -2,7 +2,8 @@
 //! shape's lowest point is above a plane. That is exact for spheres, boxes, cylinders and
 //! capsules (the plane's support point of each), so the table check needs no mesh.
 
-use crate::geometry::{Isometry3, Plane, Vector3};
+use crate::geometry::{Isometry3, Plane, Point3, Vector3};
+use nalgebra::Vector2;
 
 /// A collision primitive in its own frame (URDF conventions: centred on the origin,
 /// cylinders and capsules along z).
@@ -59,6 +60,29 @@ impl Primitive {
             }
         };
         centre_height_m - extent_m
+    }
+
+    /// Signed distance from a point (in the shape's frame) to the surface, metres:
+    /// negative inside. Exact for all four shapes.
+    pub fn signed_distance_m(&self, point_in_shape: &Point3) -> f64 {
+        let p = point_in_shape.coords;
+        // Distance to a region bounded by two slabs: outside part plus (negative) inside part.
+        let rounded = |d: Vector2<f64>| d.sup(&Vector2::zeros()).norm() + d.x.max(d.y).min(0.0);
+        match *self {
+            Primitive::Sphere { radius_m } => p.norm() - radius_m,
+            Primitive::Box { half_extents_m } => {
+                let q = p.abs() - half_extents_m;
+                q.sup(&Vector3::zeros()).norm() + q.max().min(0.0)
+            }
+            Primitive::Cylinder { radius_m, length_m } => rounded(Vector2::new(
+                p.xy().norm() - radius_m,
+                p.z.abs() - 0.5 * length_m,
+            )),
+            Primitive::Capsule { radius_m, length_m } => {
+                let half = 0.5 * length_m;
+                Vector3::new(p.x, p.y, p.z - p.z.clamp(-half, half)).norm() - radius_m
+            }
+        }
     }
 
     /// Builds a primitive from a URDF geometry; `Ok(None)` for a mesh (not a primitive),
@@ -145,5 +169,31 @@ mod tests {
                 < 1e-12
         );
         assert!(cube.clearance_to_plane_m(&at(0.0, 0.0, 0.05, upright), &table) < 0.0);
+    }
+
+    #[test]
+    fn signed_distances_inside_and_out() {
+        let p = |x: f64, y: f64, z: f64| Point3::new(x, y, z);
+        let cylinder = Primitive::Cylinder {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        assert!((cylinder.signed_distance_m(&p(0.0, 0.0, 0.0)) + 0.05).abs() < 1e-12);
+        assert!((cylinder.signed_distance_m(&p(0.08, 0.0, 0.1)) - 0.03).abs() < 1e-12);
+        assert!((cylinder.signed_distance_m(&p(0.08, 0.0, 0.19)) - 0.05).abs() < 1e-12);
+        let cube = Primitive::Box {
+            half_extents_m: Vector3::new(0.1, 0.2, 0.3),
+        };
+        assert!((cube.signed_distance_m(&p(0.0, 0.15, 0.0)) + 0.05).abs() < 1e-12);
+        assert!((cube.signed_distance_m(&p(0.13, 0.24, 0.0)) - 0.05).abs() < 1e-12);
+        let capsule = Primitive::Capsule {
+            radius_m: 0.05,
+            length_m: 0.3,
+        };
+        assert!((capsule.signed_distance_m(&p(0.0, 0.0, 0.25)) - 0.05).abs() < 1e-12);
+        assert!(
+            (Primitive::Sphere { radius_m: 0.1 }.signed_distance_m(&p(0.0, 0.3, 0.4)) - 0.4).abs()
+                < 1e-12
+        );
     }
 }
