@@ -1,6 +1,7 @@
-//! The URDF's primitive collision shapes and the one query the arm needs of them: how far a
-//! shape's lowest point is above a plane. That is exact for spheres, boxes, cylinders and
-//! capsules (the plane's support point of each), so the table check needs no mesh.
+//! The URDF's primitive collision shapes (issue 4's "simple collision primitives"; the paper
+//! has none) and the queries the arm needs of them: how far a shape's lowest point is above
+//! a plane, and the signed distance of a point. Both are exact for spheres, boxes, cylinders
+//! and capsules, so the table check needs no mesh.
 
 use crate::geometry::{Isometry3, Plane, Point3, Vector3};
 use nalgebra::Vector2;

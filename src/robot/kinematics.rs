@@ -1,4 +1,5 @@
-//! Forward kinematics and the geometric Jacobian of the arm.
+//! Forward kinematics and the geometric Jacobian of the arm, for the reachability test of
+//! sec. III-D (the paper states no kinematics of its own).
 //!
 //! Poses are `base_from_*` with the base the URDF's root link (`panda_link0`). The Jacobian
 //! is the geometric one at the flange origin, in the base frame, rows (v_x, v_y, v_z, ω_x,

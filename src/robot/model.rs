@@ -1,4 +1,5 @@
-//! The kinematic chain of a 7-revolute arm read from a URDF with urdf-rs.
+//! The kinematic chain of a 7-revolute arm read from a URDF with urdf-rs. The paper uses a
+//! Panda (sec. IV) but states no model; ours is written from Franka's published parameters.
 //!
 //! We follow the chain back from the TCP link ([`TCP_LINK`]) to the root, so the fingers,
 //! which hang off the hand on prismatic joints, are not part of it: the gripper file, not the
