@@ -43,24 +43,27 @@ impl Primitive {
     pub fn clearance_to_plane_m(&self, plane_frame_from_shape: &Isometry3, plane: &Plane) -> f64 {
         let centre = plane_frame_from_shape.translation.vector;
         let centre_height_m = plane.normal.dot(&centre) - plane.offset_m;
-        // The plane normal expressed in the shape frame: its components are the cosines the
-        // support distance needs.
         let normal_in_shape = plane_frame_from_shape
             .rotation
             .inverse_transform_vector(&plane.normal);
-        let extent_m = match *self {
+        centre_height_m - self.extent_along_m(&normal_in_shape)
+    }
+
+    /// How far the shape reaches from its centre along a unit direction given in the shape's
+    /// frame (its support distance): the components of the direction are the cosines it needs.
+    pub fn extent_along_m(&self, direction_in_shape: &Vector3) -> f64 {
+        match *self {
             Primitive::Sphere { radius_m } => radius_m,
-            Primitive::Box { half_extents_m } => half_extents_m.dot(&normal_in_shape.abs()),
+            Primitive::Box { half_extents_m } => half_extents_m.dot(&direction_in_shape.abs()),
             Primitive::Cylinder { radius_m, length_m } => {
-                let along = normal_in_shape.z.abs();
+                let along = direction_in_shape.z.abs();
                 let across = (1.0 - along * along).max(0.0).sqrt();
                 0.5 * length_m * along + radius_m * across
             }
             Primitive::Capsule { radius_m, length_m } => {
-                0.5 * length_m * normal_in_shape.z.abs() + radius_m
+                0.5 * length_m * direction_in_shape.z.abs() + radius_m
             }
-        };
-        centre_height_m - extent_m
+        }
     }
 
     /// Signed distance from a point (in the shape's frame) to the surface, metres:

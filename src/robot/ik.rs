@@ -14,10 +14,10 @@
 //! "ready" posture turned toward the target, so the same target always gives the same
 //! answer.
 
-use super::kinematics::ChainFrames;
+use super::kinematics::{Rigid, RigidChain};
 use super::{Robot, DOF};
-use crate::geometry::Isometry3;
-use nalgebra::{Matrix6, Vector6};
+use crate::geometry::{Isometry3, UnitQuaternion, Vector3};
+use nalgebra::{Matrix3, Matrix6, Rotation3, Vector6};
 use std::f64::consts::{FRAC_PI_2, FRAC_PI_4, PI};
 
 /// Largest position error of an accepted solution, metres (1 mm).
@@ -82,6 +82,34 @@ fn error_vector(target: &Isometry3, actual: &Isometry3) -> Vector6<f64> {
     Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
 }
 
+/// [`error_vector`] on rotation matrices, as the IK loop holds them.
+fn rigid_error(target: &Rigid, actual: &Rigid) -> Vector6<f64> {
+    let dp = target.translation - actual.translation;
+    let dr = rotation_vector(&(target.rotation * actual.rotation.transpose()));
+    Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z)
+}
+
+/// The scaled axis (axis × angle) of a rotation matrix.
+fn rotation_vector(m: &Matrix3<f64>) -> Vector3 {
+    // The skew part is sin θ · axis; the trace gives cos θ.
+    let skew = Vector3::new(
+        m[(2, 1)] - m[(1, 2)],
+        m[(0, 2)] - m[(2, 0)],
+        m[(1, 0)] - m[(0, 1)],
+    ) * 0.5;
+    let cos = ((m.trace() - 1.0) * 0.5).clamp(-1.0, 1.0);
+    let sin = skew.norm();
+    if sin < 1e-6 {
+        if cos > 0.0 {
+            return skew;
+        }
+        // Near a half turn the skew part loses the axis: take the quaternion's.
+        return UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(*m))
+            .scaled_axis();
+    }
+    skew * (sin.atan2(cos) / sin)
+}
+
 impl Robot {
     /// A joint solution putting the flange at `base_from_flange`, or `None` if none was
     /// found within the limits and tolerances. Tries `seed` first, then the fixed seeds.
@@ -140,9 +168,10 @@ impl Robot {
         if !start.iter().all(|v| v.is_finite()) {
             return None;
         }
+        let target = Rigid::from_isometry(base_from_flange);
         let mut q = self.clamp_to_limits(start);
-        let mut frames = self.chain_frames(&q);
-        let mut e = error_vector(base_from_flange, &frames.base_from_flange);
+        let mut chain = self.rigid_chain(&q);
+        let mut e = rigid_error(&target, &chain.flange);
         let mut cost = e.norm_squared();
         let mut cost_checkpoint = cost;
         // Multiplies the damping after a step that made things worse (LM's trust region).
@@ -162,13 +191,13 @@ impl Robot {
                 cost_checkpoint = cost;
             }
             let damping = damping_scale * cost + config.damping_floor;
-            let step = self.lm_step(&q, &frames, &e, damping, config);
+            let step = self.lm_step(&q, &chain, &e, damping, config);
             let mut next = q;
             for i in 0..DOF {
                 next[i] = (q[i] + step[i]).clamp(self.limits[i].0, self.limits[i].1);
             }
-            let next_frames = self.chain_frames(&next);
-            let next_e = error_vector(base_from_flange, &next_frames.base_from_flange);
+            let next_chain = self.rigid_chain(&next);
+            let next_e = rigid_error(&target, &next_chain.flange);
             let next_cost = next_e.norm_squared();
             if next_cost.is_nan() || next_cost >= cost {
                 // Shrink the step and retry; past a point the linearisation is hopeless.
@@ -180,11 +209,11 @@ impl Robot {
             }
             damping_scale = (damping_scale * 0.5).max(1.0);
             q = next;
-            frames = next_frames;
+            chain = next_chain;
             e = next_e;
             cost = next_cost;
         }
-        let (position_m, rotation_rad) = pose_error(base_from_flange, &frames.base_from_flange);
+        let (position_m, rotation_rad) = pose_error(base_from_flange, &chain.flange.to_isometry());
         (position_m <= POSITION_TOLERANCE_M
             && rotation_rad <= ROTATION_TOLERANCE_RAD
             && self.within_limits(&q))
@@ -196,12 +225,12 @@ impl Robot {
     fn lm_step(
         &self,
         q: &[f64; DOF],
-        frames: &ChainFrames,
+        chain: &RigidChain,
         e: &Vector6<f64>,
         damping: f64,
         config: &IkConfig,
     ) -> [f64; DOF] {
-        let mut jacobian = self.jacobian_from_frames(frames);
+        let mut jacobian = self.jacobian_of(chain);
         let mut step = [0.0; DOF];
         for pass in 0..2 {
             let a = jacobian * jacobian.transpose() + Matrix6::identity() * damping;
@@ -230,5 +259,28 @@ impl Robot {
             }
         }
         step
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn rotation_vector_matches_the_quaternion_one_up_to_a_half_turn() {
+        for (axis, angle) in [
+            (Vector3::new(1.0, 2.0, 3.0), 0.3),
+            (Vector3::new(-1.0, 0.5, 0.0), 1e-8),
+            (Vector3::new(0.0, 1.0, 1.0), 3.0),
+            (Vector3::new(0.2, -1.0, 0.4), PI - 1e-7),
+        ] {
+            let q = UnitQuaternion::from_axis_angle(&nalgebra::Unit::new_normalize(axis), angle);
+            let got = rotation_vector(&q.to_rotation_matrix().into_inner());
+            let expected = q.scaled_axis();
+            assert!(
+                (got - expected).norm() < 1e-6,
+                "{angle}: {got:?} vs {expected:?}"
+            );
+        }
     }
 }

@@ -6,8 +6,8 @@
 //! ω_y, ω_z): column i is (a_i × (p_flange − o_i), a_i) for joint axis a_i through o_i.
 
 use super::{Robot, DOF};
-use crate::geometry::{Isometry3, Point3, UnitQuaternion};
-use nalgebra::SMatrix;
+use crate::geometry::{Isometry3, Point3, UnitQuaternion, UnitVector3, Vector3};
+use nalgebra::{Matrix3, Rotation3, SMatrix, Translation3};
 
 /// The 6×7 geometric Jacobian (linear rows first), base frame, at the flange.
 pub type Jacobian = SMatrix<f64, 6, DOF>;
@@ -21,25 +21,106 @@ pub struct ChainFrames {
     pub base_from_flange: Isometry3,
 }
 
+/// A rigid transform as a rotation matrix and a translation. The IK loop composes these
+/// rather than quaternions: a rotation about z is then two column combinations.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub(super) struct Rigid {
+    pub(super) rotation: Matrix3<f64>,
+    pub(super) translation: Vector3,
+}
+
+impl Rigid {
+    pub(super) fn from_isometry(pose: &Isometry3) -> Rigid {
+        Rigid {
+            rotation: pose.rotation.to_rotation_matrix().into_inner(),
+            translation: pose.translation.vector,
+        }
+    }
+
+    pub(super) fn to_isometry(self) -> Isometry3 {
+        Isometry3::from_parts(
+            Translation3::from(self.translation),
+            UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(self.rotation)),
+        )
+    }
+
+    fn then(&self, other: &Rigid) -> Rigid {
+        Rigid {
+            rotation: self.rotation * other.rotation,
+            translation: self.rotation * other.translation + self.translation,
+        }
+    }
+
+    /// `self` followed by a rotation of `angle_rad` about `axis` (of the child frame).
+    fn rotated(&self, axis: &UnitVector3, z_axis: bool, angle_rad: f64) -> Rigid {
+        let (s, c) = angle_rad.sin_cos();
+        let rotation = if z_axis {
+            let (x, y) = (self.rotation.column(0), self.rotation.column(1));
+            Matrix3::from_columns(&[x * c + y * s, y * c - x * s, self.rotation.column(2).into()])
+        } else {
+            self.rotation * Rotation3::from_axis_angle(axis, angle_rad).into_inner()
+        };
+        Rigid {
+            rotation,
+            translation: self.translation,
+        }
+    }
+}
+
+/// The frames of one configuration as [`Rigid`]s: what the IK iterates on.
+#[derive(Debug, Clone, Copy)]
+pub(super) struct RigidChain {
+    pub(super) joints: [Rigid; DOF],
+    pub(super) flange: Rigid,
+}
+
 impl Robot {
+    pub(super) fn rigid_chain(&self, q: &[f64; DOF]) -> RigidChain {
+        let identity = Rigid {
+            rotation: Matrix3::identity(),
+            translation: Vector3::zeros(),
+        };
+        let mut joints = [identity; DOF];
+        let mut current = identity;
+        for i in 0..DOF {
+            current = current.then(&self.offsets_rigid[i]).rotated(
+                &self.axes[i],
+                self.axis_is_z[i],
+                q[i],
+            );
+            joints[i] = current;
+        }
+        RigidChain {
+            joints,
+            flange: current.then(&self.last_from_flange_rigid),
+        }
+    }
+
+    pub(super) fn jacobian_of(&self, chain: &RigidChain) -> Jacobian {
+        let flange = chain.flange.translation;
+        let mut jacobian = Jacobian::zeros();
+        for i in 0..DOF {
+            let frame = &chain.joints[i];
+            let axis = frame.rotation * self.axes[i].into_inner();
+            let linear = axis.cross(&(flange - frame.translation));
+            jacobian.fixed_view_mut::<3, 1>(0, i).copy_from(&linear);
+            jacobian.fixed_view_mut::<3, 1>(3, i).copy_from(&axis);
+        }
+        jacobian
+    }
+
     /// All joint frames and the flange at `q`.
     pub fn chain_frames(&self, q: &[f64; DOF]) -> ChainFrames {
-        let mut base_from_joint = [Isometry3::identity(); DOF];
-        let mut current = Isometry3::identity();
-        for i in 0..DOF {
-            current =
-                current * self.offsets[i] * UnitQuaternion::from_axis_angle(&self.axes[i], q[i]);
-            base_from_joint[i] = current;
-        }
+        let chain = self.rigid_chain(q);
         ChainFrames {
-            base_from_joint,
-            base_from_flange: current * self.last_from_flange,
+            base_from_joint: chain.joints.map(Rigid::to_isometry),
+            base_from_flange: chain.flange.to_isometry(),
         }
     }
 
     /// `base_from_flange` (panda_link8) at `q`.
     pub fn fk_flange(&self, q: &[f64; DOF]) -> Isometry3 {
-        self.chain_frames(q).base_from_flange
+        self.rigid_chain(q).flange.to_isometry()
     }
 
     /// `base_from_tcp` of the URDF's TCP link (panda_hand_tcp) at `q`.
@@ -49,12 +130,12 @@ impl Robot {
 
     /// The origins of joints 1–7 (each on its axis) and the flange, base frame.
     pub fn joint_origins(&self, q: &[f64; DOF]) -> [Point3; DOF + 1] {
-        let frames = self.chain_frames(q);
+        let chain = self.rigid_chain(q);
         let mut out = [Point3::origin(); DOF + 1];
-        for (o, f) in out.iter_mut().zip(frames.base_from_joint.iter()) {
-            *o = Point3::from(f.translation.vector);
+        for (o, f) in out.iter_mut().zip(chain.joints.iter()) {
+            *o = Point3::from(f.translation);
         }
-        out[DOF] = Point3::from(frames.base_from_flange.translation.vector);
+        out[DOF] = Point3::from(chain.flange.translation);
         out
     }
 
@@ -74,7 +155,7 @@ impl Robot {
 
     /// The geometric Jacobian at the flange at `q`.
     pub fn jacobian_flange(&self, q: &[f64; DOF]) -> Jacobian {
-        self.jacobian_from_frames(&self.chain_frames(q))
+        self.jacobian_of(&self.rigid_chain(q))
     }
 }
 
@@ -114,6 +195,21 @@ mod tests {
         q[0] = std::f64::consts::FRAC_PI_2;
         let flange = robot.fk_flange(&q).translation.vector;
         assert!((flange - Vector3::new(0.0, 0.8, 0.3)).norm() < 1e-12);
+    }
+
+    #[test]
+    fn matrix_chain_agrees_with_quaternion_composition() {
+        let robot = mini();
+        let q = [0.3, -0.4, 0.5, 0.2, -0.7, 0.9, 0.1];
+        let mut current = Isometry3::identity();
+        for i in 0..DOF {
+            current =
+                current * robot.offsets[i] * UnitQuaternion::from_axis_angle(&robot.axes[i], q[i]);
+        }
+        let expected = current * robot.last_from_flange_rigid.to_isometry();
+        let got = robot.fk_flange(&q);
+        assert!((got.translation.vector - expected.translation.vector).norm() < 1e-12);
+        assert!(got.rotation.angle_to(&expected.rotation) < 1e-12);
     }
 
     #[test]

@@ -8,6 +8,7 @@
 //! constant transforms.
 
 use super::collision::Primitive;
+use super::kinematics::Rigid;
 use super::{RobotError, DOF};
 use crate::geometry::{Isometry3, UnitQuaternion, UnitVector3, Vector3};
 use nalgebra::Translation3;
@@ -68,7 +69,11 @@ pub struct Robot {
     /// `offsets[i]`: from the child frame of joint i-1 (the base for i = 0) to joint i's frame.
     pub(super) offsets: [Isometry3; DOF],
     pub(super) axes: [UnitVector3; DOF],
-    pub(super) last_from_flange: Isometry3,
+    /// The same offsets as matrices, for the IK loop.
+    pub(super) offsets_rigid: [Rigid; DOF],
+    pub(super) last_from_flange_rigid: Rigid,
+    /// Joints whose axis is exactly z (all of the Panda's) take a faster rotation.
+    pub(super) axis_is_z: [bool; DOF],
     pub(super) flange_from_tcp: Isometry3,
     pub(super) collisions: Vec<LinkCollision>,
     pub(super) mesh_collisions_skipped: usize,
@@ -308,13 +313,15 @@ impl Robot {
             + last_from_flange.translation.vector.norm();
 
         Ok(Robot {
+            offsets_rigid: offsets.map(|o| Rigid::from_isometry(&o)),
+            last_from_flange_rigid: Rigid::from_isometry(&last_from_flange),
+            axis_is_z: axes.map(|a| a.into_inner() == Vector3::z()),
             source: path,
             root_link,
             joints,
             limits,
             offsets,
             axes,
-            last_from_flange,
             flange_from_tcp,
             collisions,
             mesh_collisions_skipped,

@@ -10,7 +10,7 @@
 //! the path between pre-grasp and grasp beyond its two ends.
 
 use super::{Robot, DOF};
-use crate::geometry::{Isometry3, Plane, Point3, UnitQuaternion};
+use crate::geometry::{Isometry3, Plane, UnitQuaternion};
 use nalgebra::Translation3;
 use std::sync::Arc;
 
@@ -84,17 +84,18 @@ impl Reachability {
         let Some(table) = self.table else {
             return true;
         };
-        let frames = self.robot.chain_frames(q);
-        let world_from_joint = frames.base_from_joint.map(|f| self.world_from_base * f);
-        let origins_clear = world_from_joint
+        // Work in the base frame: move the plane there once instead of every shape out.
+        let normal = self
+            .world_from_base
+            .rotation
+            .inverse_transform_vector(&table.normal);
+        let offset_m = table.offset_m - table.normal.dot(&self.world_from_base.translation.vector);
+        let chain = self.robot.rigid_chain(q);
+        let origins_clear = chain
+            .joints
             .iter()
-            .map(|f| Point3::from(f.translation.vector))
-            .chain(std::iter::once(Point3::from(
-                (self.world_from_base * frames.base_from_flange)
-                    .translation
-                    .vector,
-            )))
-            .all(|p| table.signed_distance_m(&p) >= 0.0);
+            .chain(std::iter::once(&chain.flange))
+            .all(|f| normal.dot(&f.translation) >= offset_m);
         origins_clear
             && self
                 .robot
@@ -102,8 +103,14 @@ impl Reachability {
                 .iter()
                 .filter(|c| c.after_joint >= 1 && !c.beyond_flange)
                 .all(|c| {
-                    let world_from_shape = world_from_joint[c.after_joint - 1] * c.frame_from_shape;
-                    c.shape.clearance_to_plane_m(&world_from_shape, &table) >= 0.0
+                    let joint = &chain.joints[c.after_joint - 1];
+                    let centre =
+                        joint.rotation * c.frame_from_shape.translation.vector + joint.translation;
+                    let normal_in_shape = c
+                        .frame_from_shape
+                        .rotation
+                        .inverse_transform_vector(&(joint.rotation.transpose() * normal));
+                    normal.dot(&centre) - offset_m >= c.shape.extent_along_m(&normal_in_shape)
                 })
     }
 
