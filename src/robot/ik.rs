@@ -34,12 +34,18 @@ pub struct IkConfig {
     pub converged_position_m: f64,
     /// ... and the rotation error below this, radians.
     pub converged_rotation_rad: f64,
-    /// Damping floor (λ = squared error + this), in (m or rad)².
+    /// Damping floor (λ = gain × squared error + floor), in (m or rad)².
     pub damping_floor: f64,
+    /// The gain on the squared error in λ; a failed step multiplies it by 8 until one works.
+    pub damping_gain: f64,
     /// Largest change of one joint in one step, radians.
     pub max_step_rad: f64,
     /// How many of the fixed seeds to try after the caller's.
     pub fixed_seeds: usize,
+    /// Every this many iterations a seed must have cut its squared error ...
+    pub stall_window: usize,
+    /// ... to this fraction, or it is abandoned as a local minimum.
+    pub stall_ratio: f64,
 }
 
 impl Default for IkConfig {
@@ -49,8 +55,11 @@ impl Default for IkConfig {
             converged_position_m: 1e-6,
             converged_rotation_rad: 1e-5,
             damping_floor: 1e-6,
+            damping_gain: 1.0,
             max_step_rad: 0.5,
             fixed_seeds: FIXED_SEED_POSTURES.len(),
+            stall_window: 10,
+            stall_ratio: 0.25,
         }
     }
 }
@@ -175,7 +184,7 @@ impl Robot {
         let mut cost = e.norm_squared();
         let mut cost_checkpoint = cost;
         // Multiplies the damping after a step that made things worse (LM's trust region).
-        let mut damping_scale = 1.0;
+        let mut damping_scale = config.damping_gain;
         for iteration in 0..config.max_iterations {
             if e.fixed_rows::<3>(0).norm() < config.converged_position_m
                 && e.fixed_rows::<3>(3).norm() < config.converged_rotation_rad
@@ -184,8 +193,8 @@ impl Robot {
             }
             // A seed that stops improving is in a local minimum (often a limit): give up on
             // it early rather than spend the whole budget.
-            if iteration % 10 == 9 {
-                if cost > 0.25 * cost_checkpoint {
+            if iteration % config.stall_window.max(1) == config.stall_window.max(1) - 1 {
+                if cost > config.stall_ratio * cost_checkpoint {
                     break;
                 }
                 cost_checkpoint = cost;
@@ -202,12 +211,12 @@ impl Robot {
             if next_cost.is_nan() || next_cost >= cost {
                 // Shrink the step and retry; past a point the linearisation is hopeless.
                 damping_scale *= 8.0;
-                if damping_scale > 1e6 {
+                if damping_scale > 1e6 * config.damping_gain {
                     break;
                 }
                 continue;
             }
-            damping_scale = (damping_scale * 0.5).max(1.0);
+            damping_scale = (damping_scale * 0.5).max(config.damping_gain);
             q = next;
             chain = next_chain;
             e = next_e;
