@@ -4,7 +4,9 @@
 //! Each step solves `(J Jᵀ + λ I) y = e`, `Δq = Jᵀ y` (the 6×6 form, cheaper than 7×7),
 //! with λ proportional to the squared error plus a floor, as in Sugihara's
 //! "solvability-unconcerned" LM IK: large steps are damped far from the goal and the
-//! iteration becomes Gauss–Newton near it. Joints are clamped to their limits after each
+//! iteration becomes Gauss–Newton near it. We use a tenth of his gain (λ = 0.1·E + 10⁻⁶),
+//! which took about 20 % less time on planner-like poses at the same success rate, and
+//! raise it by 8× whenever a step fails to reduce the error. Joints are clamped to their limits after each
 //! step; a joint held at a limit whose step points outward drops out of that step (an
 //! active set), so the other six keep making progress instead of fighting the clamp.
 //!
@@ -55,7 +57,7 @@ impl Default for IkConfig {
             converged_position_m: 1e-6,
             converged_rotation_rad: 1e-5,
             damping_floor: 1e-6,
-            damping_gain: 1.0,
+            damping_gain: 0.1,
             max_step_rad: 0.5,
             fixed_seeds: FIXED_SEED_POSTURES.len(),
             stall_window: 10,
