@@ -1,7 +1,7 @@
 //! The fitted mixture: weights, means and full covariances, with the covariances' Cholesky
 //! factors cached so densities cost one triangular solve per component.
 
-use super::linalg::{log_sum_exp, Gaussian};
+use super::linalg::Gaussian;
 use super::GmmError;
 use nalgebra::{DMatrix, DVector};
 use rand::Rng;
@@ -222,14 +222,30 @@ impl Gmm {
                 value,
             });
         }
-        let mut scratch = vec![0.0; x.len()];
-        let terms: Vec<f64> = self
-            .components
-            .iter()
-            .zip(&self.log_weights)
-            .map(|(g, lw)| lw + g.log_pdf(x, &mut scratch))
-            .collect();
-        Ok(log_sum_exp(&terms))
+        // Scoring calls this per surface point and keypoint: keep small dimensions off the heap.
+        let mut stack = [0.0; 8];
+        let mut heap = Vec::new();
+        let scratch: &mut [f64] = if x.len() <= stack.len() {
+            &mut stack[..x.len()]
+        } else {
+            heap.resize(x.len(), 0.0);
+            &mut heap
+        };
+        // Streaming log-sum-exp: rescale the running sum whenever a larger term arrives.
+        let (mut max, mut sum) = (f64::NEG_INFINITY, 0.0);
+        for (g, lw) in self.components.iter().zip(&self.log_weights) {
+            let t = lw + g.log_pdf(x, scratch);
+            if t == f64::NEG_INFINITY {
+                continue;
+            }
+            if t > max {
+                sum = sum * (max - t).exp() + 1.0;
+                max = t;
+            } else {
+                sum += (t - max).exp();
+            }
+        }
+        Ok(max + sum.ln())
     }
 
     /// Mean of ln p(x) over `data` (the held-out score scikit-learn's `score()` reports for a
