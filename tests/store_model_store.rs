@@ -242,3 +242,52 @@ fn a_bad_class_file_is_reported_with_its_path() {
     let err = store.classes().unwrap_err();
     assert!(err.to_string().contains("jug"), "{err}");
 }
+
+#[test]
+fn write_under_a_file_instead_of_a_directory_fails_cleanly() {
+    // Fails for every user (root included): the parent of the target is a regular file.
+    let tmp = tempfile::tempdir().unwrap();
+    let not_a_dir = tmp.path().join("plain");
+    std::fs::write(&not_a_dir, b"keep").unwrap();
+    let err = write_atomic(&not_a_dir.join("model.json"), b"new").unwrap_err();
+    assert!(matches!(err, StoreError::Io { .. }), "{err:?}");
+    assert!(err.to_string().contains("plain"), "{err}");
+    assert_eq!(std::fs::read(&not_a_dir).unwrap(), b"keep");
+    assert_eq!(dir_entries(tmp.path()), vec!["plain".to_string()]);
+}
+
+#[test]
+fn concurrent_writers_never_show_a_reader_a_torn_file() {
+    let tmp = tempfile::tempdir().unwrap();
+    let store = ModelStore::open(tmp.path()).unwrap();
+    let rel = Path::new("task_models/cup/pour.json");
+    // Large values so a non-atomic write would be observable half-done.
+    let value = |writer: u64| Record {
+        name: format!("writer-{writer}"),
+        version: writer,
+        values_m: vec![writer as f64 * 0.001; 20_000],
+    };
+    store.write_json(rel, &value(0)).unwrap();
+    std::thread::scope(|scope| {
+        for writer in 1..=3u64 {
+            let store = &store;
+            scope.spawn(move || {
+                for _ in 0..15 {
+                    store.write_json(rel, &value(writer)).unwrap();
+                }
+            });
+        }
+        scope.spawn(|| {
+            for _ in 0..60 {
+                let read: Record = store.read_json(rel).unwrap();
+                assert_eq!(read, value(read.version), "a reader saw a mixed file");
+            }
+        });
+    });
+    let entries = dir_entries(&tmp.path().join("task_models/cup"));
+    assert_eq!(
+        entries,
+        vec!["pour.json".to_string()],
+        "temporary files left behind"
+    );
+}
