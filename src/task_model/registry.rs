@@ -1,0 +1,424 @@
+//! Every task model of a model store, with borrowing between classes (hypothesis H2) and the
+//! hot-retraining core the HTTP service wraps.
+//!
+//! The registry is a value: cloning it is cheap (class definitions and models sit behind
+//! `Arc`s), so the service keeps the current registry in an `Arc`, clones it to apply an
+//! upload (validation, storing and refitting happen on the clone, off the request path) and
+//! swaps the new one in; plans in flight keep the models they resolved. Writers must be
+//! serialised by the caller (one upload at a time), readers never wait.
+//!
+//! Store layout: `exemplars/<class>/<task>/<id>.json`, `task_models/<class>/<task>.json`.
+//! Every write is atomic (`store::ModelStore::write_json`); an upload that fails to train
+//! removes the exemplar it wrote, so a rejected upload leaves the store as it was.
+
+use super::exemplar::Exemplar;
+use super::model::TaskModel;
+use super::train::{train_with, TrainConfig};
+use super::TaskModelError;
+use crate::geometry::Point3;
+use crate::keypoints::{ClassDef, Keypoints3d};
+use crate::store::{validate_name, ModelStore};
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+/// All class definitions and (class, task) models of a store.
+#[derive(Debug, Clone)]
+pub struct ModelRegistry {
+    classes: Arc<BTreeMap<String, Arc<ClassDef>>>,
+    models: BTreeMap<(String, String), Arc<TaskModel>>,
+    exemplars: BTreeMap<String, (String, String)>,
+    train_config: TrainConfig,
+}
+
+/// A model ready to score a class, after following a borrow.
+#[derive(Debug, Clone)]
+pub struct ResolvedModel {
+    /// The class asked for.
+    pub class: String,
+    /// The task asked for.
+    pub task: String,
+    /// The model (possibly another class's).
+    pub model: Arc<TaskModel>,
+    /// The class definition the model was trained on.
+    pub model_class: Arc<ClassDef>,
+    /// For a borrowed model: our keypoint name → the model class's keypoint name.
+    pub keypoint_map: Option<BTreeMap<String, String>>,
+}
+
+impl ResolvedModel {
+    /// `"<class>/<task>"` of the model actually used (e.g. `screwdriver/tool_use` for a brush).
+    pub fn model_id(&self) -> String {
+        self.model.id()
+    }
+
+    /// Version of the model actually used.
+    pub fn version(&self) -> u64 {
+        self.model.version
+    }
+
+    /// True when the model belongs to another class (H2).
+    pub fn is_borrowed(&self) -> bool {
+        self.keypoint_map.is_some()
+    }
+
+    /// Keypoints needed, in the asking class's names.
+    pub fn required_keypoints(&self) -> Vec<String> {
+        let needed = self.model.required_keypoints();
+        match &self.keypoint_map {
+            None => needed,
+            Some(map) => map
+                .iter()
+                .filter(|(_, theirs)| needed.contains(theirs))
+                .map(|(ours, _)| ours.clone())
+                .collect(),
+        }
+    }
+
+    /// `T_i` for every surface point, with keypoints named as the asking class names them.
+    pub fn score(
+        &self,
+        surface_points: &[Point3],
+        keypoints: &Keypoints3d,
+    ) -> Result<Vec<f64>, TaskModelError> {
+        match &self.keypoint_map {
+            None => self
+                .model
+                .score(&self.model_class, surface_points, keypoints),
+            Some(map) => {
+                let renamed: Keypoints3d = map
+                    .iter()
+                    .filter_map(|(ours, theirs)| keypoints.get(ours).map(|p| (theirs.clone(), *p)))
+                    .collect();
+                self.model
+                    .score(&self.model_class, surface_points, &renamed)
+                    .map_err(|e| match e {
+                        TaskModelError::MissingKeypoints { missing, .. } => {
+                            TaskModelError::MissingKeypoints {
+                                class: self.class.clone(),
+                                task: self.task.clone(),
+                                missing: missing
+                                    .iter()
+                                    .map(|theirs| {
+                                        map.iter()
+                                            .find(|(_, t)| *t == theirs)
+                                            .map_or(theirs.clone(), |(ours, _)| ours.clone())
+                                    })
+                                    .collect(),
+                            }
+                        }
+                        other => other,
+                    })
+            }
+        }
+    }
+}
+
+/// What an upload produced.
+#[derive(Debug, Clone)]
+pub struct AddedExemplar {
+    /// The stored exemplar's id.
+    pub exemplar_id: String,
+    /// The refitted model (version one higher than before).
+    pub model: Arc<TaskModel>,
+}
+
+/// Relative path of a model file.
+pub fn model_path(class: &str, task: &str) -> PathBuf {
+    Path::new("task_models")
+        .join(class)
+        .join(format!("{task}.json"))
+}
+
+/// Relative directory of a (class, task)'s exemplars.
+pub fn exemplar_dir(class: &str, task: &str) -> PathBuf {
+    Path::new("exemplars").join(class).join(task)
+}
+
+impl ModelRegistry {
+    /// Loads every class definition, every stored model and the exemplar index.
+    pub fn load(store: &ModelStore) -> Result<Self, TaskModelError> {
+        Self::load_with(store, TrainConfig::default())
+    }
+
+    /// As [`ModelRegistry::load`], retraining with `train_config` from then on.
+    pub fn load_with(
+        store: &ModelStore,
+        train_config: TrainConfig,
+    ) -> Result<Self, TaskModelError> {
+        let classes: BTreeMap<String, Arc<ClassDef>> = store
+            .classes()?
+            .into_iter()
+            .map(|(name, def)| (name, Arc::new(def)))
+            .collect();
+        let mut models = BTreeMap::new();
+        let mut exemplars = BTreeMap::new();
+        for (name, class) in &classes {
+            for task in &class.tasks {
+                if class.borrow.contains_key(task) {
+                    continue;
+                }
+                validate_name(name)?;
+                validate_name(task)?;
+                let rel = model_path(name, task);
+                if store.root().join(&rel).is_file() {
+                    let model: TaskModel = store.read_json(&rel)?;
+                    if model.class != *name || model.task != *task {
+                        return Err(TaskModelError::Mismatch {
+                            what: format!("model file {}", rel.display()),
+                            expected: format!("{name}/{task}"),
+                            got: model.id(),
+                        });
+                    }
+                    models.insert((name.clone(), task.clone()), Arc::new(model));
+                }
+                for id in list_exemplar_ids(store, name, task)? {
+                    exemplars.insert(id, (name.clone(), task.clone()));
+                }
+            }
+        }
+        Ok(ModelRegistry {
+            classes: Arc::new(classes),
+            models,
+            exemplars,
+            train_config,
+        })
+    }
+
+    /// Class definitions by name.
+    pub fn classes(&self) -> &BTreeMap<String, Arc<ClassDef>> {
+        &self.classes
+    }
+
+    /// One class definition.
+    pub fn class(&self, name: &str) -> Result<&Arc<ClassDef>, TaskModelError> {
+        self.classes
+            .get(name)
+            .ok_or_else(|| TaskModelError::UnknownClass(name.to_string()))
+    }
+
+    /// Every trained model, by (class, task).
+    pub fn models(&self) -> &BTreeMap<(String, String), Arc<TaskModel>> {
+        &self.models
+    }
+
+    /// Ids of the stored exemplars of (class, task), sorted.
+    pub fn exemplar_ids(&self, class: &str, task: &str) -> Vec<String> {
+        self.exemplars
+            .iter()
+            .filter(|(_, (c, t))| c == class && t == task)
+            .map(|(id, _)| id.clone())
+            .collect()
+    }
+
+    /// The model that scores `class` for `task`, following the class's `borrow` (H2).
+    pub fn resolve(&self, class: &str, task: &str) -> Result<ResolvedModel, TaskModelError> {
+        let def = self.class(class)?;
+        if !def.tasks.iter().any(|t| t == task) {
+            return Err(TaskModelError::UnknownTask {
+                class: class.to_string(),
+                task: task.to_string(),
+                supported: def.tasks.join(", "),
+            });
+        }
+        let (owner, keypoint_map) = match def.borrow.get(task) {
+            None => (def.clone(), None),
+            Some(borrow) => {
+                let owner = self.class(&borrow.class)?.clone();
+                let ours_to_theirs = borrow
+                    .keypoint_map
+                    .iter()
+                    .map(|(theirs, ours)| (ours.clone(), theirs.clone()))
+                    .collect();
+                (owner, Some(ours_to_theirs))
+            }
+        };
+        let model = self
+            .models
+            .get(&(owner.name.clone(), task.to_string()))
+            .ok_or_else(|| TaskModelError::NoModel {
+                class: owner.name.clone(),
+                task: task.to_string(),
+            })?
+            .clone();
+        Ok(ResolvedModel {
+            class: class.to_string(),
+            task: task.to_string(),
+            model,
+            model_class: owner,
+            keypoint_map,
+        })
+    }
+
+    /// Validates `exemplar`, stores it atomically, refits its (class, task) from all its
+    /// stored exemplars and stores the model with the version increased. On any failure the
+    /// store and the registry are left as they were.
+    pub fn add_exemplar(
+        &mut self,
+        store: &ModelStore,
+        exemplar: Exemplar,
+    ) -> Result<AddedExemplar, TaskModelError> {
+        let class = self.class(&exemplar.class)?.clone();
+        exemplar.validate(&class)?;
+        validate_name(&exemplar.class)?;
+        validate_name(&exemplar.task)?;
+        let exemplar = exemplar.with_id();
+        if self.exemplars.contains_key(&exemplar.id) {
+            return Err(TaskModelError::ExemplarExists(exemplar.id));
+        }
+        let (class_name, task) = (exemplar.class.clone(), exemplar.task.clone());
+        let rel = exemplar_dir(&class_name, &task).join(format!("{}.json", exemplar.id));
+        store.write_json(&rel, &exemplar)?;
+        match self.refit(store, &class, &task) {
+            Ok(model) => {
+                self.exemplars
+                    .insert(exemplar.id.clone(), (class_name, task));
+                Ok(AddedExemplar {
+                    exemplar_id: exemplar.id,
+                    model,
+                })
+            }
+            Err(e) => {
+                // Put the store back as it was; the training error is the one to report.
+                let _ = store.remove(&rel);
+                Err(e)
+            }
+        }
+    }
+
+    /// Removes a stored exemplar and refits its model. The last exemplar of a model cannot
+    /// be deleted (that would leave the task without a model).
+    pub fn delete_exemplar(
+        &mut self,
+        store: &ModelStore,
+        id: &str,
+    ) -> Result<Arc<TaskModel>, TaskModelError> {
+        let (class_name, task) = self
+            .exemplars
+            .get(id)
+            .cloned()
+            .ok_or_else(|| TaskModelError::ExemplarNotFound(id.to_string()))?;
+        if self.exemplar_ids(&class_name, &task).len() <= 1 {
+            return Err(TaskModelError::LastExemplar {
+                id: id.to_string(),
+                class: class_name,
+                task,
+            });
+        }
+        let class = self.class(&class_name)?.clone();
+        let rel = exemplar_dir(&class_name, &task).join(format!("{id}.json"));
+        let exemplar: Exemplar = store.read_json(&rel)?;
+        store.remove(&rel)?;
+        match self.refit(store, &class, &task) {
+            Ok(model) => {
+                self.exemplars.remove(id);
+                Ok(model)
+            }
+            Err(e) => {
+                let _ = store.write_json(&rel, &exemplar);
+                Err(e)
+            }
+        }
+    }
+
+    /// A stored exemplar by id.
+    pub fn get_exemplar(&self, store: &ModelStore, id: &str) -> Result<Exemplar, TaskModelError> {
+        let (class, task) = self
+            .exemplars
+            .get(id)
+            .ok_or_else(|| TaskModelError::ExemplarNotFound(id.to_string()))?;
+        Ok(store.read_json(&exemplar_dir(class, task).join(format!("{id}.json")))?)
+    }
+
+    /// Refits (class, task) from its stored exemplars and stores the model if its content
+    /// changed (version + 1); an unchanged refit keeps the stored file byte for byte.
+    pub fn retrain(
+        &mut self,
+        store: &ModelStore,
+        class: &str,
+        task: &str,
+    ) -> Result<Arc<TaskModel>, TaskModelError> {
+        let def = self.class(class)?.clone();
+        if let Some(borrow) = def.borrow.get(task) {
+            return Err(TaskModelError::Borrowed {
+                class: class.to_string(),
+                task: task.to_string(),
+                from: borrow.class.clone(),
+            });
+        }
+        self.refit(store, &def, task)
+    }
+
+    fn refit(
+        &mut self,
+        store: &ModelStore,
+        class: &ClassDef,
+        task: &str,
+    ) -> Result<Arc<TaskModel>, TaskModelError> {
+        let exemplars = read_exemplars(store, &class.name, task)?;
+        let key = (class.name.clone(), task.to_string());
+        let previous = self.models.get(&key).cloned();
+        let previous_version = previous.as_ref().map_or(0, |m| m.version);
+        let model = train_with(
+            class,
+            task,
+            &exemplars,
+            previous_version,
+            &self.train_config,
+        )?;
+        if let Some(old) = &previous {
+            let mut same = model.clone();
+            same.version = old.version;
+            if serde_json::to_value(&same).ok() == serde_json::to_value(old.as_ref()).ok() {
+                return Ok(old.clone());
+            }
+        }
+        store.write_json(&model_path(&class.name, task), &model)?;
+        let model = Arc::new(model);
+        self.models.insert(key, model.clone());
+        Ok(model)
+    }
+}
+
+/// Ids of the exemplar files of (class, task), sorted; none if the directory does not exist.
+fn list_exemplar_ids(
+    store: &ModelStore,
+    class: &str,
+    task: &str,
+) -> Result<Vec<String>, TaskModelError> {
+    let dir = exemplar_dir(class, task);
+    if !store.root().join(&dir).is_dir() {
+        return Ok(Vec::new());
+    }
+    let mut ids: Vec<String> = store
+        .list(&dir)?
+        .iter()
+        .filter(|p| p.extension().is_some_and(|e| e == "json"))
+        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_string))
+        .collect();
+    ids.sort();
+    Ok(ids)
+}
+
+/// Every stored exemplar of (class, task), in id order.
+pub fn read_exemplars(
+    store: &ModelStore,
+    class: &str,
+    task: &str,
+) -> Result<Vec<Exemplar>, TaskModelError> {
+    list_exemplar_ids(store, class, task)?
+        .iter()
+        .map(|id| {
+            let rel = exemplar_dir(class, task).join(format!("{id}.json"));
+            let exemplar: Exemplar = store.read_json(&rel)?;
+            if exemplar.class != class || exemplar.task != task {
+                return Err(TaskModelError::Mismatch {
+                    what: format!("exemplar file {}", rel.display()),
+                    expected: format!("{class}/{task}"),
+                    got: format!("{}/{}", exemplar.class, exemplar.task),
+                });
+            }
+            Ok(exemplar)
+        })
+        .collect()
+}
