@@ -23,12 +23,16 @@ fn registry() -> ModelRegistry {
 
 fn print_row(class: &str, task: &str, instance: u32, c: &RegionContrast) {
     println!(
-        "| {class:<11} | {task:<8} | {instance} | {:.3} ({:>4}) | {:.3} ({:>4}) | {:>7.1} |",
+        "| {class:<11} | {task:<8} | {instance} | {:.3} ({:>4}) | {:.4} ({:>4}) | {:>7} |",
         c.grasp_mean,
         c.grasp_points,
         c.keep_clear_mean,
         c.keep_clear_points,
-        c.ratio()
+        if c.ratio() > 1e4 {
+            "> 10000".to_string()
+        } else {
+            format!("{:.1}", c.ratio())
+        }
     );
 }
 

@@ -161,13 +161,15 @@ fn upload_retrains_with_a_higher_version_and_delete_refits() {
         reloaded.resolve("cup", "pour").unwrap().version(),
         before + 1
     );
-    assert_eq!(
-        registry
-            .get_exemplar(&store, &added.exemplar_id)
-            .unwrap()
-            .grasp_points,
-        exemplar.grasp_points
-    );
+    let stored = registry.get_exemplar(&store, &added.exemplar_id).unwrap();
+    assert_eq!(stored.grasp_points.len(), exemplar.grasp_points.len());
+    let worst = stored
+        .grasp_points
+        .iter()
+        .zip(&exemplar.grasp_points)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst < 1e-12, "stored grasp points moved by {worst} m");
     assert!(matches!(
         registry.add_exemplar(&store, exemplar),
         Err(TaskModelError::ExemplarExists(_))

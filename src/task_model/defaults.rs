@@ -141,8 +141,11 @@ pub fn make_defaults(
                     }
                 }
             }
-            store.write_json(&dir.join(format!("{}.json", exemplar.id)), &exemplar)?;
-            let model = train_with(class, task, std::slice::from_ref(&exemplar), 0, train)?;
+            let rel = dir.join(format!("{}.json", exemplar.id));
+            store.write_json(&rel, &exemplar)?;
+            // Train on the exemplar as stored, so `keygrasp train` refits the same bytes.
+            let stored: Exemplar = store.read_json(&rel)?;
+            let model = train_with(class, task, std::slice::from_ref(&stored), 0, train)?;
             store.write_json(&model_path(class_name, task), &model)?;
             written.push(model);
         }

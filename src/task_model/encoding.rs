@@ -17,10 +17,53 @@
 //! that scale together, so the features are unchanged by rotation, translation and uniform
 //! scale whenever the frames themselves are equivariant (`keypoints::link_frame`).
 //!
+//! **Links without a third keypoint** (a screwdriver's, a brush's) take their roll about the
+//! link from the principal axes of the object's points, which a round cross-section leaves
+//! undetermined: the frame may turn about x between instances, views or poses. For those links
+//! [`Encoding::Axial`] keeps only what the roll cannot change: `[u_x, ρ]`, the angle from the
+//! link axis and the scaled distance, which place the point in the (axial, radial) half-plane.
+//!
 //! A point that coincides with the keypoint has no direction: it gets the frame's x axis,
 //! which is harmless (ρ = 0 already tells the mixture where it is).
 
 use crate::geometry::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+/// Which features a link's mixtures are fitted on.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Encoding {
+    /// `[u_x, u_y, u_z, ρ]`: the link has a third keypoint, so the frame's roll is fixed.
+    #[default]
+    Full,
+    /// `[u_x, ρ]`: invariant to the frame's roll about the link.
+    Axial,
+}
+
+impl Encoding {
+    /// The encoding a link gets: axial when no third keypoint fixes its roll.
+    pub fn for_link(link: &crate::keypoints::Link) -> Self {
+        if link.third.is_some() {
+            Encoding::Full
+        } else {
+            Encoding::Axial
+        }
+    }
+
+    /// The features of `point_in_world` relative to the keypoint frame.
+    pub fn features(
+        self,
+        point_in_world: &Point3,
+        world_from_keypoint: &Isometry3,
+        link_length_m: f64,
+    ) -> Vec<f64> {
+        let f = encode(point_in_world, world_from_keypoint, link_length_m);
+        match self {
+            Encoding::Full => f.to_vec(),
+            Encoding::Axial => vec![f[0], f[3]],
+        }
+    }
+}
 
 /// Number of features per encoded point: `[u_x, u_y, u_z, ρ]`.
 pub const FEATURE_DIM: usize = 4;
@@ -106,6 +149,24 @@ mod tests {
         for (x, y) in base.iter().zip(&moved) {
             assert!((x - y).abs() < 1e-12, "{base:?} vs {moved:?}");
         }
+    }
+
+    #[test]
+    fn axial_features_ignore_roll_about_the_link() {
+        let p = Point3::new(0.05, 0.02, -0.01);
+        let rolled = Isometry3::from_parts(
+            Translation3::identity(),
+            UnitQuaternion::from_axis_angle(&Vector3::x_axis(), 2.1),
+        );
+        let a = Encoding::Axial.features(&p, &Isometry3::identity(), 0.1);
+        let b = Encoding::Axial.features(&p, &rolled, 0.1);
+        assert!((a[0] - b[0]).abs() < 1e-12 && (a[1] - b[1]).abs() < 1e-12);
+        let full_a = Encoding::Full.features(&p, &Isometry3::identity(), 0.1);
+        let full_b = Encoding::Full.features(&p, &rolled, 0.1);
+        assert!(
+            (full_a[1] - full_b[1]).abs() > 0.1,
+            "the full encoding does see the roll"
+        );
     }
 
     #[test]

@@ -19,7 +19,7 @@
 //!
 //! [`TrainConfig::reference_quantile`]: super::TrainConfig::reference_quantile
 
-use super::encoding::encode;
+use super::encoding::Encoding;
 use super::gmm::Gmm;
 use super::TaskModelError;
 use crate::geometry::{Isometry3, Point3};
@@ -36,7 +36,7 @@ pub const TASK_MODEL_FORMAT: &str = "keygrasp-task-model/1";
 pub struct KeypointDensity {
     /// The keypoint the encoding is relative to.
     pub keypoint: String,
-    /// The mixture over `[u_x, u_y, u_z, ρ]` (see `encoding`).
+    /// The mixture over the link's features (see `encoding::Encoding`).
     pub gmm: Gmm,
     /// `ln p_ref`: the log density that maps to a score of 1.
     pub log_reference_density: f64,
@@ -51,6 +51,9 @@ pub struct LinkModel {
     pub to: String,
     /// Exemplar grasp points whose nearest link this is (after subsampling).
     pub training_points: usize,
+    /// Features the densities are over (axial when the link has no third keypoint).
+    #[serde(default)]
+    pub encoding: Encoding,
     /// One density per keypoint of the link; empty when no exemplar point was nearest this
     /// link, in which case every surface point nearest it scores 0.
     pub densities: Vec<KeypointDensity>,
@@ -186,6 +189,7 @@ impl TaskModel {
 /// A link's keypoint frames, computed once per `score` call.
 struct PreparedLink<'a> {
     link_length_m: f64,
+    encoding: Encoding,
     frames: Vec<(Isometry3, &'a KeypointDensity)>,
 }
 
@@ -207,6 +211,7 @@ impl<'a> PreparedLink<'a> {
             })
             .collect::<Result<Vec<_>, TaskModelError>>()?;
         Ok(PreparedLink {
+            encoding: model.encoding,
             link_length_m: frame.link_length_m,
             frames,
         })
@@ -219,7 +224,10 @@ impl<'a> PreparedLink<'a> {
         self.frames
             .iter()
             .map(|(world_from_keypoint, density)| {
-                normalised_density(density, &encode(p, world_from_keypoint, self.link_length_m))
+                let features = self
+                    .encoding
+                    .features(p, world_from_keypoint, self.link_length_m);
+                normalised_density(density, &features)
             })
             .product()
     }

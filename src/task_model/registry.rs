@@ -369,7 +369,15 @@ impl ModelRegistry {
         if let Some(old) = &previous {
             let mut same = model.clone();
             same.version = old.version;
-            if serde_json::to_value(&same).ok() == serde_json::to_value(old.as_ref()).ok() {
+            // Compare as text with the file: a model read back from JSON need not give back
+            // the last bit of every float (the mixture also renormalises its weights).
+            let rel = model_path(&class.name, task);
+            let on_disk = store.path(&rel).ok().and_then(|p| std::fs::read(p).ok());
+            let as_written = serde_json::to_vec_pretty(&same).ok().map(|mut text| {
+                text.push(b'\n');
+                text
+            });
+            if on_disk.is_some() && on_disk == as_written {
                 return Ok(old.clone());
             }
         }

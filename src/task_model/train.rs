@@ -18,7 +18,7 @@
 //! Reproducibility: exemplars are processed in id order, so the same set of exemplars gives a
 //! byte-identical model whatever order they were uploaded in.
 
-use super::encoding::encode;
+use super::encoding::Encoding;
 use super::exemplar::Exemplar;
 use super::gmm::{fit_dp, fit_em, DpConfig, EmConfig, Gmm};
 use super::model::{
@@ -103,7 +103,7 @@ pub struct EncodedSet {
     pub link: usize,
     /// The keypoint the features are relative to.
     pub keypoint: String,
-    /// `[u_x, u_y, u_z, ρ]` per grasp point.
+    /// Features per grasp point (see `encoding::Encoding`).
     pub features: Vec<Vec<f64>>,
 }
 
@@ -116,7 +116,7 @@ pub fn encode_exemplars(
     exemplars: &[Exemplar],
 ) -> Result<Vec<EncodedSet>, TaskModelError> {
     let mut ordered: Vec<&Exemplar> = exemplars.iter().collect();
-    ordered.sort_by_key(|e| e.content_id());
+    ordered.sort_by_key(|e| stored_id(e));
     let mut per_link: Vec<[Vec<Vec<f64>>; 2]> = vec![[Vec::new(), Vec::new()]; class.links.len()];
     for exemplar in ordered {
         exemplar.validate(class)?;
@@ -141,12 +141,12 @@ pub fn encode_exemplars(
             let frame = &frames[nearest];
             for (slot, name) in [&link.from, &link.to].into_iter().enumerate() {
                 let origin = kp[name];
-                let features = encode(
+                let features = Encoding::for_link(link).features(
                     p,
                     &frame_at(&frame.world_from_keypoint, &origin),
                     frame.link_length_m,
                 );
-                per_link[nearest][slot].push(features.to_vec());
+                per_link[nearest][slot].push(features);
             }
         }
     }
@@ -202,6 +202,7 @@ pub fn train_with(
             from: l.from.clone(),
             to: l.to.clone(),
             training_points: 0,
+            encoding: Encoding::for_link(l),
             densities: Vec::new(),
         })
         .collect();
@@ -221,7 +222,7 @@ pub fn train_with(
             log_reference_density,
         });
     }
-    let mut exemplar_ids: Vec<String> = exemplars.iter().map(|e| e.content_id()).collect();
+    let mut exemplar_ids: Vec<String> = exemplars.iter().map(stored_id).collect();
     exemplar_ids.sort();
     exemplar_ids.dedup();
     let mut keypoints: Vec<String> = class
@@ -299,6 +300,17 @@ fn reference_log_density(gmm: &Gmm, data: &[Vec<f64>], config: &TrainConfig) -> 
     let q = config.reference_quantile.clamp(0.0, 1.0);
     let index = ((logs.len() - 1) as f64 * q).round() as usize;
     logs[index]
+}
+
+/// The id an exemplar is stored under: its own, or its content hash if it has none. (The
+/// stored id is kept rather than rehashed, because JSON text need not round-trip the last bit
+/// of every coordinate.)
+fn stored_id(exemplar: &Exemplar) -> String {
+    if exemplar.id.is_empty() {
+        exemplar.content_id()
+    } else {
+        exemplar.id.clone()
+    }
 }
 
 /// Every k-th element so that at most `max` remain, keeping the first.
