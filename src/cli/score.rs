@@ -169,7 +169,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 keypoints,
                 links: &links,
             },
-            &ViewConfig::default(),
+            &ViewConfig::facing_best(&surface.points, &scores),
         )?;
         view.save_png(path)?;
         println!("wrote {}", path.display());

@@ -8,6 +8,7 @@
 //! planner's gripper) can be projected into the same picture.
 
 use crate::camera::Intrinsics;
+use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
 use image::{Rgb, RgbImage};
 use nalgebra::{Matrix3, Rotation3, Translation3};
@@ -236,13 +237,63 @@ fn frame_the_object(points: &[Point3], config: &ViewConfig) -> (Intrinsics, Isom
     let radius_px = if config.splat_radius_px > 0.0 {
         config.splat_radius_px
     } else {
-        // Spread the points over the area of their bounding sphere and size the discs for
-        // the nearest side, so the front surface has no holes the back could show through.
-        let spacing_m =
-            (4.0 * std::f64::consts::PI * radius_m * radius_m / points.len() as f64).sqrt();
-        (0.8 * f * spacing_m / (distance_m - radius_m)).clamp(1.5, 16.0)
+        // Disc size from the real point spacing (median nearest-neighbour distance over a
+        // sample), seen from the nearest side, so the front has no holes the back could show
+        // through and small parts (a handle) are not buried under big discs.
+        let spacing_m = median_spacing_m(points);
+        (1.2 * f * spacing_m / (distance_m - radius_m).max(1e-3)).clamp(1.5, 24.0)
     };
     (intrinsics, world_from_camera, radius_px)
+}
+
+/// Median distance from a sample of points to their nearest other point, metres.
+fn median_spacing_m(points: &[Point3]) -> f64 {
+    let index = PointIndex::new(points);
+    let step = (points.len() / 300).max(1);
+    let mut gaps: Vec<f64> = points
+        .iter()
+        .step_by(step)
+        .filter_map(|p| index.k_nearest(p, 2).get(1).map(|(_, d)| *d))
+        .filter(|d| d.is_finite() && *d > 0.0)
+        .collect();
+    if gaps.is_empty() {
+        return 1e-3;
+    }
+    gaps.sort_by(f64::total_cmp);
+    gaps[gaps.len() / 2]
+}
+
+impl ViewConfig {
+    /// The default view turned so the camera looks at the best-scoring side of the object
+    /// (azimuth towards the score-weighted centroid), which is the side a person wants to see.
+    pub fn facing_best(points: &[Point3], scores: &[f64]) -> Self {
+        let mut config = ViewConfig::default();
+        let n = points.len().min(scores.len());
+        if n == 0 {
+            return config;
+        }
+        let centre = points[..n]
+            .iter()
+            .fold(Vector3::zeros(), |s, p| s + p.coords)
+            / n as f64;
+        let (mut weighted, mut total) = (Vector3::zeros(), 0.0);
+        for (p, s) in points[..n].iter().zip(&scores[..n]) {
+            let w = if s.is_finite() {
+                s.clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
+            weighted += p.coords * w;
+            total += w;
+        }
+        if total > 0.0 {
+            let towards = weighted / total - centre;
+            if towards.x.hypot(towards.y) > 1e-4 {
+                config.azimuth_rad = towards.y.atan2(towards.x);
+            }
+        }
+        config
+    }
 }
 
 impl HeatmapView {
