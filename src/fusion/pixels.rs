@@ -51,14 +51,15 @@ struct Integral {
 }
 
 impl Integral {
-    fn build(points: &[Option<[f64; 3]>], width: usize, bbox: [usize; 4]) -> Self {
+    /// `points` covers exactly `bbox`, row-major.
+    fn build(points: &[Option<[f64; 3]>], bbox: [usize; 4]) -> Self {
         let [x0, y0, x1, y1] = bbox;
         let (w, h) = (x1 - x0 + 1, y1 - y0 + 1);
         let mut sums = vec![[0.0f64; 4]; (w + 1) * (h + 1)];
         for y in 0..h {
             let mut row = [0.0f64; 4];
             for x in 0..w {
-                if let Some(p) = points[(y0 + y) * width + x0 + x] {
+                if let Some(p) = points[y * w + x] {
                     row[0] += 1.0;
                     row[1] += p[0];
                     row[2] += p[1];
@@ -98,29 +99,38 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
     let depth = &frame.depth.depth_m;
     let mask = frame.mask.as_ref().map(|m| &m.object);
     let (min_d, max_d) = (config.min_depth_m, config.max_depth_m);
-    let points: Vec<Option<[f64; 3]>> = (0..width * height)
-        .into_par_iter()
-        .map(|i| {
-            if mask.is_some_and(|m| !m[i]) {
-                return None;
-            }
-            let d = depth[i] as f64;
-            if !(d.is_finite() && d >= min_d && d <= max_d) {
-                return None;
-            }
-            let (x, y) = ((i % width) as f64, (i / width) as f64);
-            Some([(x - k.cx) / k.fx * d, (y - k.cy) / k.fy * d, d])
-        })
-        .collect();
+    let usable = |i: usize| {
+        let d = depth[i] as f64;
+        mask.is_none_or(|m| m[i]) && d.is_finite() && d >= min_d && d <= max_d
+    };
     let mut variance_m2 = vec![f32::NAN; width * height];
-    let Some(bbox) = bounding_box(&points, width, height) else {
+    let Some(bbox) = bounding_box(&usable, width, height) else {
         return PixelMeasurements {
             variance_m2,
             used: 0,
             dropped: 0,
         };
     };
-    let integral = Integral::build(&points, width, bbox);
+    // Back-projected points of the bounding box only: the object covers a small part of
+    // a 1280×720 frame.
+    let bw = bbox[2] - bbox[0] + 1;
+    let points: Vec<Option<[f64; 3]>> = (0..bw * (bbox[3] - bbox[1] + 1))
+        .into_par_iter()
+        .map(|j| {
+            let (x, y) = (bbox[0] + j % bw, bbox[1] + j / bw);
+            let i = y * width + x;
+            if !usable(i) {
+                return None;
+            }
+            let d = depth[i] as f64;
+            Some([
+                (x as f64 - k.cx) / k.fx * d,
+                (y as f64 - k.cy) / k.fy * d,
+                d,
+            ])
+        })
+        .collect();
+    let integral = Integral::build(&points, bbox);
     let noise = config.noise;
     let (r, s) = (WINDOW_RADIUS_PX, STEP_PX as isize);
     let counts: Vec<(usize, usize)> = variance_m2
@@ -132,7 +142,7 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
                 return (0, 0);
             }
             for x in bbox[0]..=bbox[2] {
-                let Some(p) = points[y * width + x] else {
+                let Some(p) = points[(y - bbox[1]) * bw + x - bbox[0]] else {
                     continue;
                 };
                 let d = p[2];
@@ -183,13 +193,17 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
 }
 
 /// `[x0, y0, x1, y1]` (inclusive) of the usable pixels.
-fn bounding_box(points: &[Option<[f64; 3]>], width: usize, height: usize) -> Option<[usize; 4]> {
+fn bounding_box(
+    usable: &(impl Fn(usize) -> bool + Sync),
+    width: usize,
+    height: usize,
+) -> Option<[usize; 4]> {
     let rows: Vec<Option<(usize, usize)>> = (0..height)
         .into_par_iter()
         .map(|y| {
-            let row = &points[y * width..(y + 1) * width];
-            let first = row.iter().position(Option::is_some)?;
-            let last = row.iter().rposition(Option::is_some)?;
+            let row = y * width;
+            let first = (0..width).find(|&x| usable(row + x))?;
+            let last = (0..width).rev().find(|&x| usable(row + x))?;
             Some((first, last))
         })
         .collect();
