@@ -153,10 +153,12 @@ def main():
     parser.add_argument("--truncation-mm", type=float)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", choices=["release", "dev"], default="release")
+    parser.add_argument("--binary", type=Path,
+                        help="use this keygrasp binary instead of building one")
     args = parser.parse_args()
     ensure_environment()
     trunc_mm = args.truncation_mm if args.truncation_mm else 3.0 * args.voxel_mm
-    binary = keygrasp_binary(args.profile)
+    binary = args.binary if args.binary else keygrasp_binary(args.profile)
     tmp = None
     capture = args.capture
     if capture is None:
@@ -171,7 +173,7 @@ def main():
     import open3d as o3d
 
     print(f"capture {capture}: {len(frames)} frames, voxel {args.voxel_mm} mm, "
-          f"truncation {trunc_mm} mm, median of {args.repeats}, keygrasp {args.profile} build, "
+          f"truncation {trunc_mm} mm, median of {args.repeats}, keygrasp {args.binary or args.profile + ' build'}, "
           f"Open3D {o3d.__version__}, {os.cpu_count()} cores")
     print(f"{'':34}{'keygrasp':>12}{'Open3D':>12}{'ratio':>10}")
     print(f"{'integrate, ms per frame':34}{kg_frame:12.1f}{o3d_frame:12.1f}{o3d_frame / kg_frame:9.1f}x")

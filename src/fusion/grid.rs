@@ -10,7 +10,7 @@ use super::{FusionConfig, FusionError};
 use crate::camera::{CameraError, Frame};
 use crate::geometry::{Point3, Vector3};
 use rayon::prelude::*;
-use std::collections::HashMap;
+use std::collections::{HashMap, HashSet};
 
 /// Voxels along one edge of a block.
 pub const BLOCK_SIDE: i32 = 8;
@@ -18,6 +18,30 @@ pub(crate) const BLOCK_VOXELS: usize = (BLOCK_SIDE * BLOCK_SIDE * BLOCK_SIDE) as
 
 /// Integer coordinate of a block.
 pub(crate) type BlockKey = [i32; 3];
+
+/// A multiplicative hash for the grid's small integer keys: SipHash (std's default) resists
+/// adversarial keys we never see and costs several times more per lookup, which adds up
+/// over hundreds of thousands of block and vertex lookups per frame.
+#[derive(Debug, Default, Clone, Copy)]
+pub(crate) struct KeyHasher(u64);
+
+impl std::hash::Hasher for KeyHasher {
+    fn finish(&self) -> u64 {
+        self.0
+    }
+
+    fn write(&mut self, bytes: &[u8]) {
+        for chunk in bytes.chunks(4) {
+            let mut word = [0u8; 4];
+            word[..chunk.len()].copy_from_slice(chunk);
+            self.0 = (self.0.rotate_left(5) ^ u32::from_le_bytes(word) as u64)
+                .wrapping_mul(0x517c_c1b7_2722_0a95);
+        }
+    }
+}
+
+/// Builds [`KeyHasher`]s.
+pub(crate) type KeyBuild = std::hash::BuildHasherDefault<KeyHasher>;
 
 /// One voxel's Gaussian belief about the signed distance at its centre.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -74,7 +98,7 @@ pub struct PsdfGrid {
     blocks: Vec<Box<Block>>,
     /// Key of each stored block, same order as `blocks`.
     keys: Vec<BlockKey>,
-    index: HashMap<BlockKey, usize>,
+    index: HashMap<BlockKey, usize, KeyBuild>,
     frames: usize,
 }
 
@@ -96,7 +120,7 @@ impl PsdfGrid {
             config,
             blocks: Vec::new(),
             keys: Vec::new(),
-            index: HashMap::new(),
+            index: HashMap::default(),
             frames: 0,
         })
     }
@@ -174,42 +198,46 @@ impl PsdfGrid {
         let block_m = self.config.voxel_size_m * BLOCK_SIDE as f64;
         let pose = frame.world_from_camera;
         let depth = &frame.depth.depth_m;
-        let mut keys: Vec<BlockKey> = variance_m2
+        let keys: HashSet<BlockKey, KeyBuild> = variance_m2
             .par_chunks(width)
             .enumerate()
-            .fold(Vec::new, |mut acc, (y, row)| {
-                let mut last: Option<[BlockKey; 2]> = None;
-                for (x, v) in row.iter().enumerate() {
-                    if v.is_nan() {
-                        continue;
-                    }
-                    let d = depth[y * width + x] as f64;
-                    let near = pose * k.backproject(x as f64, y as f64, (d - trunc).max(1e-3));
-                    let far = pose * k.backproject(x as f64, y as f64, d + trunc);
-                    let lo = block_of(&near.inf(&far), block_m);
-                    let hi = block_of(&near.sup(&far), block_m);
-                    // Neighbouring pixels nearly always hit the same blocks: skip repeats
-                    // before they reach the sort.
-                    if last == Some([lo, hi]) {
-                        continue;
-                    }
-                    last = Some([lo, hi]);
-                    for bz in lo[2]..=hi[2] {
-                        for by in lo[1]..=hi[1] {
-                            for bx in lo[0]..=hi[0] {
-                                acc.push([bx, by, bz]);
+            .fold(
+                HashSet::default,
+                |mut acc: HashSet<BlockKey, KeyBuild>, (y, row)| {
+                    let mut last: Option<[BlockKey; 2]> = None;
+                    for (x, v) in row.iter().enumerate() {
+                        if v.is_nan() {
+                            continue;
+                        }
+                        let d = depth[y * width + x] as f64;
+                        let near = pose * k.backproject(x as f64, y as f64, (d - trunc).max(1e-3));
+                        let far = pose * k.backproject(x as f64, y as f64, d + trunc);
+                        let lo = block_of(&near.inf(&far), block_m);
+                        let hi = block_of(&near.sup(&far), block_m);
+                        // Neighbouring pixels nearly always hit the same blocks: skip repeats
+                        // before they reach the set.
+                        if last == Some([lo, hi]) {
+                            continue;
+                        }
+                        last = Some([lo, hi]);
+                        for bz in lo[2]..=hi[2] {
+                            for by in lo[1]..=hi[1] {
+                                for bx in lo[0]..=hi[0] {
+                                    acc.insert([bx, by, bz]);
+                                }
                             }
                         }
                     }
-                }
-                acc
-            })
-            .reduce(Vec::new, |mut a, mut b| {
-                a.append(&mut b);
+                    acc
+                },
+            )
+            .reduce(HashSet::default, |mut a, b| {
+                a.extend(b);
                 a
             });
-        keys.par_sort_unstable();
-        keys.dedup();
+        // Sorted so block slots are assigned in the same order whatever the thread count.
+        let mut keys: Vec<BlockKey> = keys.into_iter().collect();
+        keys.sort_unstable();
         keys
     }
 

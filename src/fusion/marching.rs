@@ -5,7 +5,7 @@
 //! vertex once: no seams, no duplicates. Only cells whose eight corners were all observed
 //! produce faces.
 
-use super::grid::{local_index, Block, BlockKey, PsdfGrid, Voxel, BLOCK_SIDE};
+use super::grid::{local_index, Block, BlockKey, KeyBuild, PsdfGrid, Voxel, BLOCK_SIDE};
 use super::mc_table::{cases, corner_offset, edges, CaseVertex};
 use crate::geometry::Point3;
 use rayon::prelude::*;
@@ -36,7 +36,7 @@ pub(crate) fn march(grid: &PsdfGrid) -> RawMesh {
         .map(|key| march_block(grid, key, voxel_m))
         .collect();
     // Sequential merge in sorted block order: vertex numbering is deterministic.
-    let mut index: HashMap<VertexKey, u32> = HashMap::new();
+    let mut index: HashMap<VertexKey, u32, KeyBuild> = HashMap::default();
     let mut mesh = RawMesh {
         vertices: Vec::new(),
         vertex_sigma_m: Vec::new(),

@@ -48,13 +48,16 @@ pub struct SurfaceMetrics {
 pub fn surface_metrics(points: &[Point3], truth: &TriMesh, frames: &[Frame]) -> SurfaceMetrics {
     let accuracy_mm = match truth.to_parry() {
         Ok(parry) if !points.is_empty() => {
-            let total: f64 = points
+            // Collected, then summed in order: a parallel sum would change in the last digit
+            // from run to run.
+            let distances: Vec<f64> = points
                 .par_iter()
                 .map(|p| {
                     let projection = parry.project_local_point(p, false);
                     (projection.point - p).norm()
                 })
-                .sum();
+                .collect();
+            let total: f64 = distances.iter().sum();
             total / points.len() as f64 * 1000.0
         }
         _ => f64::NAN,
@@ -74,10 +77,11 @@ pub fn surface_metrics(points: &[Point3], truth: &TriMesh, frames: &[Frame]) -> 
     let completeness_mm = if seen.is_empty() || index.is_empty() {
         f64::NAN
     } else {
-        let total: f64 = seen
+        let distances: Vec<f64> = seen
             .par_iter()
             .map(|p| index.nearest(p).map_or(0.0, |(_, d)| d))
-            .sum();
+            .collect();
+        let total: f64 = distances.iter().sum();
         total / seen.len() as f64 * 1000.0
     };
     SurfaceMetrics {
