@@ -69,6 +69,22 @@ fn march_block(grid: &PsdfGrid, key: &BlockKey, voxel_m: f64) -> BlockOutput {
         let o = corner_offset(c);
         grid.block(&[key[0] + o[0], key[1] + o[1], key[2] + o[2]])
     });
+    let mut out = BlockOutput {
+        vertices: Vec::new(),
+        triangles: Vec::new(),
+    };
+    // Every cell's corners lie in these eight blocks: without both signs among their
+    // observed voxels no cell can cross the surface (most blocks of the band are like that).
+    let (mut negative, mut positive) = (false, false);
+    for block in neighbourhood.iter().flatten() {
+        for v in block.voxels.iter().filter(|v| v.count > 0) {
+            negative |= v.mean_m < 0.0;
+            positive |= v.mean_m >= 0.0;
+        }
+    }
+    if !(negative && positive) {
+        return out;
+    }
     let fetch = |x: i32, y: i32, z: i32| -> Option<&Voxel> {
         // x, y, z in 0..=8 relative to this block.
         let (bx, by, bz) = (x / BLOCK_SIDE, y / BLOCK_SIDE, z / BLOCK_SIDE);
@@ -82,10 +98,6 @@ fn march_block(grid: &PsdfGrid, key: &BlockKey, voxel_m: f64) -> BlockOutput {
     };
     let cases = cases();
     let edges = edges();
-    let mut out = BlockOutput {
-        vertices: Vec::new(),
-        triangles: Vec::new(),
-    };
     let origin = [
         key[0] * BLOCK_SIDE,
         key[1] * BLOCK_SIDE,
