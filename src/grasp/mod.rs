@@ -1,1 +1,145 @@
-//! (module under construction)
+//! The grasp planner of sec. III-B and III-D: a gripper described by data, the criteria
+//! P1–P3 (eq. 2–5), sampling of starting points ∝ T_i, closing the fingers on the
+//! reconstructed mesh, collision and reachability checks, and local optimisation of the best
+//! candidate.
+//!
+//! Where this departs from the paper, and why:
+//! - **Closing.** The paper closes the hand with Eigengrasps in GraspIt. For a parallel-jaw
+//!   hand the eigengrasp is the single closing axis, so we close each finger along the TCP's
+//!   y axis by casting rays over its pad onto the extraction's mesh (parry). The first pad ray
+//!   to touch decides the contact. The TCP is then re-centred between the two contacts, as the
+//!   coupled jaws of a real hand would push the object (or the arm would follow).
+//! - **Only two-finger parallel hands** are planned for; a gripper file with another finger
+//!   count is rejected with an error that says so, rather than planned for wrongly.
+//! - **P3 (eq. 5)** is stated per constraint, not per contact. With one constraint per
+//!   (class, task) we evaluate T at every contact (the nearest surface point's T) and take the
+//!   geometric mean: it is zero if any finger is off the task region (as a product would be)
+//!   but stays on the scale of a single T, so the weights keep their meaning for any number of
+//!   fingers.
+//! - **P1 (eq. 3)** uses θ as the friction cone's full aperture, exactly as the equation
+//!   reads: a contact is inside the cone when |π − α| < θ/2. Candidates outside the cone
+//!   (P1 = 0) are dropped rather than returned with a low score, so every returned grasp is
+//!   force-closing in the paper's sense.
+//! - **P2 (eq. 4)**: the factor (1 − 3u) is clamped to [0, 1] because a noisy variation
+//!   estimate can exceed 1/3 by a hair.
+//! - **Reachability** is the last check (it costs an IK solve per pose): a grasp is kept only
+//!   if the arm reaches it and a pre-grasp pose 10 cm back along the approach axis.
+
+pub mod analytic;
+mod closing;
+mod criteria;
+mod gripper;
+mod hand;
+mod json;
+mod nearest;
+mod optimise;
+mod planner;
+mod sampling;
+
+pub use closing::{candidate_pose, close_fingers, ClosedGrasp};
+pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
+pub use gripper::{BoxSpec, Gripper, PadSpec};
+pub use hand::HandGeometry;
+pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
+pub use nearest::NearestPoints;
+pub use planner::{plan, ArmReach, DropReason, PlannerConfig, DEFAULT_WEIGHTS};
+pub use sampling::sample_without_replacement;
+
+use crate::geometry::{Isometry3, Point3, Vector3};
+use std::collections::BTreeMap;
+
+/// Why planning failed (as opposed to individual candidates being dropped, which is counted
+/// in [`PlanOutput::dropped`]).
+#[derive(Debug, thiserror::Error)]
+pub enum GraspError {
+    /// A gripper file could not be read.
+    #[error("cannot read gripper file {path}: {source}")]
+    GripperIo {
+        /// The file.
+        path: String,
+        /// The underlying error.
+        source: std::io::Error,
+    },
+    /// A gripper file is not valid JSON of the expected shape.
+    #[error("gripper file {path} is not a valid gripper description: {message}")]
+    GripperParse {
+        /// The file.
+        path: String,
+        /// What serde said.
+        message: String,
+    },
+    /// A gripper description has impossible values.
+    #[error("invalid gripper '{name}': {reason}")]
+    InvalidGripper {
+        /// The gripper's name.
+        name: String,
+        /// What is wrong.
+        reason: String,
+    },
+    /// The planner's configuration is unusable.
+    #[error("invalid planner configuration: {0}")]
+    InvalidConfig(String),
+    /// The surface is empty or inconsistent.
+    #[error("invalid surface: {0}")]
+    Surface(#[from] crate::geometry::SurfaceError),
+    /// The mesh cannot be used for ray casts and collision tests.
+    #[error("invalid mesh: {0}")]
+    Mesh(#[from] crate::geometry::MeshError),
+    /// The task scores do not match the surface.
+    #[error("task scores: {0}")]
+    TaskScores(String),
+}
+
+/// A finger's contact with the object, world frame.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contact {
+    /// Where the finger pad touches the reconstructed mesh, metres.
+    pub point: Point3,
+    /// Outward unit surface normal there (from the nearest recovered surface point).
+    pub normal: Vector3,
+}
+
+/// The score breakdown of eq. 2: `total = w1·p1 + w2·p2 + w3·p3`.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Score {
+    /// Weighted total P(S | x, g) in [0, 1].
+    pub total: f64,
+    /// Contact angle against the friction cone (eq. 3).
+    pub p1: f64,
+    /// Surface recovery quality at the contacts (eq. 4).
+    pub p2: f64,
+    /// Task suitability at the contacts (eq. 5). Reported in baseline mode too when task
+    /// scores are available, but then weighted by zero.
+    pub p3: f64,
+}
+
+/// One planned grasp.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grasp {
+    /// TCP pose (Franka convention: origin between the fingertips, z = approach into the
+    /// object, y = closing axis).
+    pub world_from_tcp: Isometry3,
+    /// Opening before closing, metres (the contact width plus the approach clearance,
+    /// capped by the gripper's opening range).
+    pub width_m: f64,
+    /// The finger contacts, +y finger first.
+    pub contacts: Vec<Contact>,
+    /// Score breakdown.
+    pub score: Score,
+    /// The arm's joint solution for `world_from_tcp` (radians).
+    pub joints: [f64; 7],
+}
+
+/// The planner's result.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct PlanOutput {
+    /// Grasps ranked best first; the first is the locally optimised best candidate.
+    pub grasps: Vec<Grasp>,
+    /// How many candidates were dropped, by reason (see [`DropReason::key`]).
+    pub dropped: BTreeMap<String, usize>,
+    /// Wall time per stage, milliseconds.
+    pub timings_ms: BTreeMap<String, f64>,
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,87 @@
+//! The hand's collision geometry placed at a TCP pose and opening: boxes against the table
+//! plane (exactly, by their corners) and against the reconstructed mesh (parry).
+
+use super::gripper::{BoxSpec, Gripper};
+use crate::geometry::{Isometry3, Plane, Point3, Vector3};
+use nalgebra::Translation3;
+use parry3d_f64::query;
+use parry3d_f64::shape::{Cuboid, TriMesh as ParryMesh};
+
+/// The gripper's boxes as parry shapes with their poses in the TCP frame.
+#[derive(Debug, Clone)]
+pub struct HandGeometry {
+    palm: Vec<(Isometry3, Cuboid)>,
+    finger_centre: Vector3,
+    finger: Cuboid,
+}
+
+fn cuboid(b: &BoxSpec) -> Cuboid {
+    Cuboid::new(b.half_extents())
+}
+
+impl HandGeometry {
+    /// Builds the shapes of a (validated) gripper.
+    pub fn new(gripper: &Gripper) -> Self {
+        HandGeometry {
+            palm: gripper
+                .palm_boxes
+                .iter()
+                .map(|b| (Isometry3::from(Translation3::from(b.centre())), cuboid(b)))
+                .collect(),
+            finger_centre: gripper.finger_box.centre(),
+            finger: cuboid(&gripper.finger_box),
+        }
+    }
+
+    /// Every box as (`tcp_from_box`, shape) at the given opening: palm boxes, then the +y
+    /// and −y fingers.
+    pub fn boxes_at(&self, opening_m: f64) -> Vec<(Isometry3, Cuboid)> {
+        let mut boxes = self.palm.clone();
+        let c = self.finger_centre;
+        let half = opening_m / 2.0;
+        for centre in [
+            Vector3::new(c.x, c.y + half, c.z),
+            Vector3::new(c.x, -(c.y + half), c.z),
+        ] {
+            boxes.push((Isometry3::from(Translation3::from(centre)), self.finger));
+        }
+        boxes
+    }
+
+    /// Lowest signed distance (m) of any box corner above the table plane.
+    pub fn table_clearance_m(
+        &self,
+        world_from_tcp: &Isometry3,
+        opening_m: f64,
+        table: &Plane,
+    ) -> f64 {
+        let mut lowest = f64::INFINITY;
+        for (tcp_from_box, shape) in self.boxes_at(opening_m) {
+            let world_from_box = world_from_tcp * tcp_from_box;
+            let h = shape.half_extents;
+            for corner in 0..8 {
+                let local = Point3::new(
+                    if corner & 1 == 0 { -h.x } else { h.x },
+                    if corner & 2 == 0 { -h.y } else { h.y },
+                    if corner & 4 == 0 { -h.z } else { h.z },
+                );
+                lowest = lowest.min(table.signed_distance_m(&(world_from_box * local)));
+            }
+        }
+        lowest
+    }
+
+    /// True when any box overlaps the mesh surface. A box entirely inside a closed mesh is
+    /// not detected; the closing rays reject poses that start inside the object.
+    pub fn hits_mesh(&self, world_from_tcp: &Isometry3, opening_m: f64, mesh: &ParryMesh) -> bool {
+        let identity = Isometry3::identity();
+        self.boxes_at(opening_m)
+            .iter()
+            .any(|(tcp_from_box, shape)| {
+                let world_from_box = world_from_tcp * tcp_from_box;
+                // Cuboid–triangle-mesh intersection is supported by parry's default dispatcher;
+                // treat an unsupported pair as a collision rather than silently passing it.
+                query::intersection_test(&world_from_box, shape, &identity, mesh).unwrap_or(true)
+            })
+    }
+}
