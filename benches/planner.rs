@@ -3,35 +3,31 @@
 //! rounds of local optimisation. Goal: median ≤ 20 ms on the 2-core dev machine.
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use keygrasp::geometry::{Isometry3, Plane, Vector3};
+use keygrasp::geometry::Plane;
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
-use keygrasp::grasp::{plan, ArmReach, Gripper, PlannerConfig};
-
-/// Stand-in arm used until the benchmark is pointed at `robot::Reachability`.
-struct TableTopArm;
-
-impl ArmReach for TableTopArm {
-    fn world_from_base(&self) -> Isometry3 {
-        Isometry3::translation(-0.45, 0.0, 0.0)
-    }
-    fn reach_with_pregrasp(&self, world_from_tcp: &Isometry3, _retreat_m: f64) -> Option<[f64; 7]> {
-        let approach = world_from_tcp.rotation * Vector3::z();
-        (approach.z < -0.2).then_some([0.0; 7])
-    }
-}
+use keygrasp::grasp::{plan, Gripper, PlannerConfig};
+use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use std::path::Path;
+use std::sync::Arc;
 
 fn bench_plan(c: &mut Criterion) {
     let gripper_path = concat!(
         env!("CARGO_MANIFEST_DIR"),
         "/models/grippers/panda_hand.json"
     );
-    let gripper = match Gripper::load(std::path::Path::new(gripper_path)) {
-        Ok(g) => g,
-        Err(e) => {
-            eprintln!("skipping planner bench: {e}");
-            return;
-        }
+    let urdf_path = concat!(env!("CARGO_MANIFEST_DIR"), "/models/robots/panda.urdf");
+    let (gripper, robot) = match (
+        Gripper::load(Path::new(gripper_path)),
+        Robot::from_urdf(Path::new(urdf_path)),
+    ) {
+        (Ok(g), Ok(r)) => (g, r),
+        (Err(e), _) => return eprintln!("skipping planner bench: {e}"),
+        (_, Err(e)) => return eprintln!("skipping planner bench: {e}"),
     };
+    let Ok(flange_from_tcp) = gripper.flange_from_tcp() else {
+        return eprintln!("skipping planner bench: bad TCP");
+    };
+    let reach = Reachability::new(Arc::new(robot), default_world_from_base(), flange_from_tcp);
     // A mug-sized cylinder (r = 35 mm, 100 mm tall) at the marching-cubes density of a
     // 2 mm grid (~9000 points); the task favours the upper half.
     let mesh = cylinder_on_table(0.035, 0.10, 96);
@@ -43,6 +39,22 @@ fn bench_plan(c: &mut Criterion) {
         .collect();
     let table = Plane::table_z0();
     let config = PlannerConfig::default();
+    if let Ok(out) = plan(
+        &surface,
+        &mesh,
+        Some(&scores),
+        &table,
+        &gripper,
+        &reach,
+        &config,
+    ) {
+        eprintln!(
+            "{} grasps, dropped {:?}, best {:?}",
+            out.grasps.len(),
+            out.dropped,
+            out.grasps.first().map(|g| g.score)
+        );
+    }
     c.bench_function("plan_135_candidates_plus_optimisation", |b| {
         b.iter(|| {
             plan(
@@ -51,7 +63,7 @@ fn bench_plan(c: &mut Criterion) {
                 Some(&scores),
                 &table,
                 &gripper,
-                &TableTopArm,
+                &reach,
                 &config,
             )
             .map(|out| out.grasps.len())

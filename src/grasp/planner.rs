@@ -400,3 +400,12 @@ pub fn plan(
 fn ms(since: Instant) -> f64 {
     since.elapsed().as_secs_f64() * 1e3
 }
+
+impl ArmReach for crate::robot::Reachability {
+    fn world_from_base(&self) -> Isometry3 {
+        self.world_from_base
+    }
+    fn reach_with_pregrasp(&self, world_from_tcp: &Isometry3, retreat_m: f64) -> Option<[f64; 7]> {
+        crate::robot::Reachability::reach_with_pregrasp(self, world_from_tcp, retreat_m)
+    }
+}
