@@ -1,9 +1,14 @@
 //! Candidate poses and finger closing (sec. III-D).
 //!
 //! A candidate starts from a sampled surface point `p` with outward normal `n`: the +y finger
-//! is placed against `p` pushing along −n (so the closing axis y = n), the approach z lies in
-//! the plane of n and the world's up vector, pointing down into the object (the hand above
-//! it), and is then rotated by the candidate's angle about the closing axis. Closing moves
+//! is placed against `p` opposing n, the hand above the object in the plane of n and the
+//! world's up vector, then rotated by the candidate's angle about the closing axis. When n is
+//! within `level_within_rad` (the friction cone's half-angle) of horizontal, the closing axis
+//! is n levelled and the approach straight down; otherwise the closing axis is n itself and
+//! the approach the downward direction in that plane perpendicular to it. Levelling matters
+//! on real reconstructions: the underside of an object on a table is never observed, so a
+//! ray along a slightly upward normal enters the object through the hole and finds no
+//! second contact. Closing moves
 //! both pads inward along y from the full opening until each touches the reconstructed mesh.
 
 use super::gripper::Gripper;
@@ -64,20 +69,32 @@ pub fn candidate_pose(
     rotation_rad: f64,
     up: &Vector3,
     fallback_approach: &Vector3,
+    level_within_rad: f64,
     mesh: &ParryMesh,
     gripper: &Gripper,
 ) -> Result<Isometry3, CloseFailure> {
-    let y = normal.try_normalize(1e-12).ok_or(CloseFailure::NoContact)?;
-    let down_in_plane = -(up - y * up.dot(&y));
-    let z0 = if down_in_plane.norm() > VERTICAL_NORMAL_SIN {
-        down_in_plane.normalize()
+    let n = normal.try_normalize(1e-12).ok_or(CloseFailure::NoContact)?;
+    let up = up.try_normalize(1e-12).unwrap_or(Vector3::z());
+    let horizontal = n - up * up.dot(&n);
+    let tilt_rad = up.dot(&n).clamp(-1.0, 1.0).asin().abs();
+    let (y, z0) = if tilt_rad < level_within_rad && horizontal.norm() > 1e-6 {
+        // Level closing axis, hand straight down: still in the plane of n and up, the pad
+        // within the friction cone of n, and the far pad closes at the same height, where
+        // a tabletop object's unobserved underside cannot swallow the ray.
+        (horizontal.normalize(), -up)
     } else {
-        let f = fallback_approach - y * fallback_approach.dot(&y);
-        f.try_normalize(1e-6).unwrap_or_else(|| {
-            y.cross(&Vector3::x())
-                .try_normalize(1e-6)
-                .unwrap_or(Vector3::z())
-        })
+        let down_in_plane = -(up - n * up.dot(&n));
+        let z0 = if down_in_plane.norm() > VERTICAL_NORMAL_SIN {
+            down_in_plane.normalize()
+        } else {
+            let f = fallback_approach - n * fallback_approach.dot(&n);
+            f.try_normalize(1e-6).unwrap_or_else(|| {
+                n.cross(&Vector3::x())
+                    .try_normalize(1e-6)
+                    .unwrap_or(Vector3::z())
+            })
+        };
+        (n, z0)
     };
     let z = Rotation3::from_axis_angle(&Unit::new_unchecked(y), rotation_rad) * z0;
     let rotation = frame(&y, &z);
@@ -91,7 +108,7 @@ pub fn candidate_pose(
         Some(Hit { toi_m, front: true }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => {
             travel_m - toi_m
         }
-        Some(Hit { front: false, .. }) => return Err(CloseFailure::TooWide),
+        Some(Hit { front: false, .. }) => return Err(inside_or_open(mesh, &start, &y)),
         _ => return Err(CloseFailure::NoContact),
     };
     let origin = point - y * (width_m / 2.0);
@@ -99,6 +116,21 @@ pub fn candidate_pose(
         Translation3::from(origin.coords),
         rotation,
     ))
+}
+
+/// How far back a ray looks to tell "the pad starts inside the object" from "the mesh is
+/// open here", metres (larger than any graspable object).
+const INSIDE_PROBE_M: f64 = 0.5;
+
+/// A pad ray from `origin` along `dir` met a surface from behind. If the ray the other way
+/// also leaves through a surface from behind, `origin` is inside the object: the object is
+/// wider than the travel. Otherwise the mesh is open there (an unobserved side) and the pad
+/// simply found no contact.
+fn inside_or_open(mesh: &ParryMesh, origin: &Point3, dir: &Vector3) -> CloseFailure {
+    match first_hit(mesh, origin, &-dir, INSIDE_PROBE_M) {
+        Some(Hit { front: false, .. }) => CloseFailure::TooWide,
+        _ => CloseFailure::NoContact,
+    }
 }
 
 #[derive(Debug, Clone, Copy)]
@@ -126,7 +158,7 @@ fn first_hit(mesh: &ParryMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> Op
     })
 }
 
-/// Earliest hit over the pad rays of one finger: (toi, contact point, front).
+/// Earliest hit over the pad rays of one finger: (toi, contact point), or why there is none.
 fn pad_hit(
     mesh: &ParryMesh,
     world_from_tcp: &Isometry3,
@@ -134,18 +166,22 @@ fn pad_hit(
     dir_tcp: &Vector3,
     max_m: f64,
     gripper: &Gripper,
-) -> Option<(f64, Point3, bool)> {
+) -> Result<(f64, Point3), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
-    let mut best: Option<(f64, Point3, bool)> = None;
+    let mut best: Option<(f64, Point3, Point3, bool)> = None;
     for (dx, dz) in gripper.pad_ray_offsets() {
         let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
         if let Some(hit) = first_hit(mesh, &origin, &dir, max_m) {
-            if best.is_none_or(|(t, _, _)| hit.toi_m < t) {
-                best = Some((hit.toi_m, origin + dir * hit.toi_m, hit.front));
+            if best.is_none_or(|(t, ..)| hit.toi_m < t) {
+                best = Some((hit.toi_m, origin + dir * hit.toi_m, origin, hit.front));
             }
         }
     }
-    best
+    match best {
+        None => Err(CloseFailure::NoContact),
+        Some((toi_m, point, _, true)) => Ok((toi_m, point)),
+        Some((_, _, origin, false)) => Err(inside_or_open(mesh, &origin, &dir)),
+    }
 }
 
 /// Closes both pads from the full opening at `world_from_tcp` until they touch `mesh`, and
@@ -159,30 +195,22 @@ pub fn close_fingers(
     min_clearance_m: f64,
 ) -> Result<ClosedGrasp, CloseFailure> {
     let full_m = gripper.opening_max_m;
-    let (t_plus, c_plus, front_plus) = pad_hit(
+    let (t_plus, c_plus) = pad_hit(
         mesh,
         world_from_tcp,
         full_m / 2.0,
         &-Vector3::y(),
         full_m,
         gripper,
-    )
-    .ok_or(CloseFailure::NoContact)?;
-    if !front_plus {
-        return Err(CloseFailure::TooWide);
-    }
-    let (t_minus, c_minus, front_minus) = pad_hit(
+    )?;
+    let (t_minus, c_minus) = pad_hit(
         mesh,
         world_from_tcp,
         -full_m / 2.0,
         &Vector3::y(),
         full_m - t_plus - MIN_CONTACT_GAP_M,
         gripper,
-    )
-    .ok_or(CloseFailure::NoContact)?;
-    if !front_minus {
-        return Err(CloseFailure::TooWide);
-    }
+    )?;
     let contact_width_m = full_m - t_plus - t_minus;
     if contact_width_m < gripper.opening_min_m {
         return Err(CloseFailure::TooNarrow);

@@ -353,6 +353,7 @@ pub fn plan(
                 rotation_rad,
                 &up,
                 &toward_object,
+                config.friction_cone_rad / 2.0,
                 &ctx.mesh,
                 gripper,
             )?;
