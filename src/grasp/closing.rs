@@ -59,22 +59,31 @@ fn frame(y: &Vector3, z: &Vector3) -> UnitQuaternion {
     )))
 }
 
-/// The pose of a candidate before closing: TCP axes from the normal, the world's `up` and
+/// How candidate hands are oriented (see the module header).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ApproachRule {
+    /// The world's up vector (the robot base's z axis).
+    pub up: Vector3,
+    /// Approach used when the normal is near vertical, e.g. from the robot to the object.
+    pub fallback_approach: Vector3,
+    /// Normals within this angle of horizontal get a level closing axis, radians.
+    pub level_within_rad: f64,
+}
+
+/// The pose of a candidate before closing: TCP axes from the normal and `rule`, turned by
 /// `rotation_rad` about the closing axis; origin midway between `point` and the first
-/// surface the −y pad meets coming from the full opening. `fallback_approach` (e.g. the
-/// direction from the robot to the object) is used when the normal is near vertical.
+/// surface the −y pad meets coming from the full opening.
 pub fn candidate_pose(
     point: &Point3,
     normal: &Vector3,
     rotation_rad: f64,
-    up: &Vector3,
-    fallback_approach: &Vector3,
-    level_within_rad: f64,
+    rule: &ApproachRule,
     mesh: &ParryMesh,
     gripper: &Gripper,
 ) -> Result<Isometry3, CloseFailure> {
+    let (fallback_approach, level_within_rad) = (&rule.fallback_approach, rule.level_within_rad);
     let n = normal.try_normalize(1e-12).ok_or(CloseFailure::NoContact)?;
-    let up = up.try_normalize(1e-12).unwrap_or(Vector3::z());
+    let up = rule.up.try_normalize(1e-12).unwrap_or(Vector3::z());
     let horizontal = n - up * up.dot(&n);
     let tilt_rad = up.dot(&n).clamp(-1.0, 1.0).asin().abs();
     let (y, z0) = if tilt_rad < level_within_rad && horizontal.norm() > 1e-6 {

@@ -36,7 +36,7 @@ mod optimise;
 mod planner;
 mod sampling;
 
-pub use closing::{candidate_pose, close_fingers, ClosedGrasp};
+pub use closing::{candidate_pose, close_fingers, ApproachRule, CloseFailure, ClosedGrasp};
 pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;

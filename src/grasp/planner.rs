@@ -1,7 +1,7 @@
 //! `plan`: sampling (∝ T_i, or uniform for the baseline), 135 candidates, closing, collision,
 //! scoring (eq. 2–5), reachability, and local optimisation of the best (sec. III-D).
 
-use super::closing::{candidate_pose, close_fingers, CloseFailure};
+use super::closing::{candidate_pose, close_fingers, ApproachRule, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
 use super::hand::HandGeometry;
@@ -320,6 +320,11 @@ pub fn plan(
         .fold(Vector3::zeros(), |acc, p| acc + p.coords)
         / surface.len() as f64;
     let toward_object = Point3::from(centroid) - Point3::from(base.translation.vector);
+    let rule = ApproachRule {
+        up,
+        fallback_approach: toward_object,
+        level_within_rad: config.friction_cone_rad / 2.0,
+    };
     let ctx = Context {
         surface,
         scores: task_scores,
@@ -351,9 +356,7 @@ pub fn plan(
                 &surface.points[i],
                 &surface.normals[i],
                 rotation_rad,
-                &up,
-                &toward_object,
-                config.friction_cone_rad / 2.0,
+                &rule,
                 &ctx.mesh,
                 gripper,
             )?;
