@@ -1,10 +1,179 @@
-//! `keygrasp plan` (being built: see the open issue).
+//! `keygrasp plan`: the whole pipeline offline on a capture — fuse (eq. 1), extract, triangulate
+//! the keypoints, score the surface with the (class, task) model (or run the baseline), plan
+//! (sec. III-D) — and print the ranked grasps, optionally as the JSON object of issue 4 and
+//! as a picture of the heatmap with the chosen grasp drawn as the gripper.
+
+use anyhow::{bail, Context};
+use keygrasp::capture::Capture;
+use keygrasp::fusion::{reconstruct, ExtractConfig, Extraction, FusionConfig};
+use keygrasp::geometry::Plane;
+use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig};
+use keygrasp::keypoints::{triangulate, ClassDef, TriangulationConfig};
+use keygrasp::pipeline::plan::{plan, PlanReport, TaskScorer};
+use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::store::ModelStore;
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
 
 /// Flags.
 #[derive(Debug, clap::Args)]
-pub struct Args {}
+pub struct Args {
+    /// Capture directory (keygrasp-capture/1).
+    #[arg(long)]
+    pub capture: PathBuf,
+    /// Task, e.g. `handover`, `tool_use`, `pour`.
+    #[arg(long)]
+    pub task: String,
+    /// The paper's baseline: uniform sampling, P1 and P2 only.
+    #[arg(long)]
+    pub baseline: bool,
+    /// Gripper description (default: `<models>/grippers/panda_hand.json`).
+    #[arg(long)]
+    pub gripper: Option<PathBuf>,
+    /// Most grasps to return.
+    #[arg(long, default_value_t = 10)]
+    pub max_grasps: usize,
+    /// Print exactly the JSON object of issue 4 instead of a text summary.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the heatmap with the chosen grasp drawn as the gripper to this PNG.
+    #[arg(long)]
+    pub png: Option<PathBuf>,
+    /// Models directory (class definitions, task models, robot, grippers).
+    #[arg(long, default_value = "models")]
+    pub models: PathBuf,
+    /// Seed of the sampler.
+    #[arg(long, default_value_t = 0)]
+    pub seed: u64,
+}
 
-/// Fails loudly until the command is built.
-pub fn run(_args: Args) -> anyhow::Result<()> {
-    anyhow::bail!("`keygrasp plan` is not built yet")
+/// Runs the command.
+pub fn run(args: Args) -> anyhow::Result<()> {
+    let capture = Capture::load(&args.capture)
+        .with_context(|| format!("loading capture {}", args.capture.display()))?;
+    let store = ModelStore::open(&args.models)
+        .with_context(|| format!("opening models directory {}", args.models.display()))?;
+    let classes = store.classes().context("reading class definitions")?;
+    let class: &ClassDef = classes.get(&capture.object_class).with_context(|| {
+        format!(
+            "capture's object class '{}' has no definition in {} (known: {:?})",
+            capture.object_class,
+            args.models.display(),
+            classes.keys().collect::<Vec<_>>()
+        )
+    })?;
+    if !class.tasks.contains(&args.task) {
+        bail!(
+            "unknown task '{}' for class '{}': its tasks are {:?}",
+            args.task,
+            class.name,
+            class.tasks
+        );
+    }
+    let gripper_path = args
+        .gripper
+        .clone()
+        .unwrap_or_else(|| args.models.join("grippers/panda_hand.json"));
+    let gripper = Gripper::load(&gripper_path)?;
+    let robot = Robot::from_urdf(&args.models.join("robots/panda.urdf"))?;
+    let table = capture.table.unwrap_or_else(Plane::table_z0);
+    let reach = Reachability::new(
+        Arc::new(robot),
+        default_world_from_base(),
+        gripper.flange_from_tcp()?,
+    )
+    .with_table(Some(table));
+
+    let extraction = reconstruct(
+        &capture.frames,
+        &FusionConfig::default(),
+        &ExtractConfig::default(),
+    )
+    .context("fusing the capture")?;
+    let keypoints = triangulate(
+        &capture.frames,
+        &class.keypoints,
+        &capture.keypoints_3d,
+        &TriangulationConfig::default(),
+    );
+    let scorer = task_scorer(&store, &class.name, &args.task, args.baseline)?;
+    let config = PlannerConfig {
+        baseline: args.baseline,
+        max_grasps: args.max_grasps,
+        seed: args.seed,
+        ..PlannerConfig::default()
+    };
+    let report = plan(
+        &extraction,
+        &keypoints,
+        scorer.as_deref(),
+        &table,
+        &gripper,
+        &reach,
+        &config,
+    )?;
+    if let Some(png) = &args.png {
+        write_png(png, &extraction, &report, &gripper)?;
+    }
+    if args.json {
+        println!(
+            "{}",
+            serde_json::to_string_pretty(&PlanOutputJson::from(&report.output))?
+        );
+    } else {
+        print_summary(&report, &class.name, &args.task);
+    }
+    Ok(())
+}
+
+fn print_summary(report: &PlanReport, class: &str, task: &str) {
+    let model = report
+        .model
+        .as_ref()
+        .map_or("none".to_string(), |m| format!("{} v{}", m.id, m.version));
+    println!(
+        "{class} / {task}{}: model {model}, {} grasps",
+        if report.baseline { " (baseline)" } else { "" },
+        report.output.grasps.len()
+    );
+    for (rank, g) in report.output.grasps.iter().enumerate() {
+        let t = g.world_from_tcp.translation.vector;
+        println!(
+            "  #{rank}: total {:.3} (p1 {:.3}, p2 {:.3}, p3 {:.3})  tcp [{:.3}, {:.3}, {:.3}] m  width {:.1} mm",
+            g.score.total,
+            g.score.p1,
+            g.score.p2,
+            g.score.p3,
+            t.x,
+            t.y,
+            t.z,
+            g.width_m * 1e3
+        );
+    }
+    println!("  dropped: {:?}", report.output.dropped);
+    println!("  timings (ms): {:?}", report.output.timings_ms);
+}
+
+/// The task model for (class, task), or `None` for the baseline.
+fn task_scorer(
+    store: &ModelStore,
+    class: &str,
+    task: &str,
+    baseline: bool,
+) -> anyhow::Result<Option<Box<dyn TaskScorer>>> {
+    let _ = (store, class, task);
+    if baseline {
+        return Ok(None);
+    }
+    bail!("task-guided planning needs the task models of kg/task, which this build does not contain yet; use --baseline")
+}
+
+fn write_png(
+    path: &Path,
+    extraction: &Extraction,
+    report: &PlanReport,
+    gripper: &Gripper,
+) -> anyhow::Result<()> {
+    let _ = (path, extraction, report, gripper);
+    bail!("--png needs kg/task's heatmap renderer, which this build does not contain yet")
 }
