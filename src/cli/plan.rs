@@ -12,6 +12,9 @@ use keygrasp::keypoints::{triangulate, ClassDef, TriangulationConfig};
 use keygrasp::pipeline::plan::{plan, PlanReport, TaskScorer};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::store::ModelStore;
+use keygrasp::task_model::ModelRegistry;
+use keygrasp::viz::grasp::{draw_grasp, GraspStyle};
+use keygrasp::viz::heatmap::{render_heatmap, HeatmapScene, ViewConfig};
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
@@ -113,7 +116,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         &config,
     )?;
     if let Some(png) = &args.png {
-        write_png(png, &extraction, &report, &gripper)?;
+        write_png(png, &extraction, &report, &gripper, class)?;
     }
     if args.json {
         println!(
@@ -154,18 +157,20 @@ fn print_summary(report: &PlanReport, class: &str, task: &str) {
     println!("  timings (ms): {:?}", report.output.timings_ms);
 }
 
-/// The task model for (class, task), or `None` for the baseline.
+/// The task model for (class, task) (following H2 borrowing); for the baseline, the model if
+/// there is one (its scores are reported in p3 but not used), else none.
 fn task_scorer(
     store: &ModelStore,
     class: &str,
     task: &str,
     baseline: bool,
 ) -> anyhow::Result<Option<Box<dyn TaskScorer>>> {
-    let _ = (store, class, task);
-    if baseline {
-        return Ok(None);
+    let registry = ModelRegistry::load(store).context("loading task models")?;
+    match registry.resolve(class, task) {
+        Ok(model) => Ok(Some(Box::new(model))),
+        Err(_) if baseline => Ok(None),
+        Err(e) => Err(e).with_context(|| format!("no task model for {class}/{task}")),
     }
-    bail!("task-guided planning needs the task models of kg/task, which this build does not contain yet; use --baseline")
 }
 
 fn write_png(
@@ -173,7 +178,41 @@ fn write_png(
     extraction: &Extraction,
     report: &PlanReport,
     gripper: &Gripper,
+    class: &ClassDef,
 ) -> anyhow::Result<()> {
-    let _ = (path, extraction, report, gripper);
-    bail!("--png needs kg/task's heatmap renderer, which this build does not contain yet")
+    let uniform;
+    let scores: &[f64] = match &report.task_scores {
+        Some(s) => s,
+        None => {
+            uniform = vec![0.5; extraction.surface.len()];
+            &uniform
+        }
+    };
+    let links: Vec<(String, String)> = class
+        .links
+        .iter()
+        .map(|l| (l.from.clone(), l.to.clone()))
+        .collect();
+    let scene = HeatmapScene {
+        points: &extraction.surface.points,
+        normals: Some(&extraction.surface.normals),
+        scores,
+        keypoints: &report.keypoints,
+        links: &links,
+    };
+    let mut view = render_heatmap(&scene, &ViewConfig::default())?;
+    if let Some(best) = report.output.grasps.first() {
+        let camera = (view.intrinsics, view.world_from_camera);
+        let project =
+            |p: &keygrasp::geometry::Point3| camera.0.project(&camera.1.inverse_transform_point(p));
+        draw_grasp(
+            &mut view.image,
+            &project,
+            gripper,
+            best,
+            &GraspStyle::default(),
+        );
+    }
+    view.save_png(path)?;
+    Ok(())
 }

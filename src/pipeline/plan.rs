@@ -138,3 +138,18 @@ pub fn plan(
         task_scores: scores,
     })
 }
+
+impl TaskScorer for crate::task_model::ResolvedModel {
+    fn model_id(&self) -> String {
+        crate::task_model::ResolvedModel::model_id(self)
+    }
+    fn model_version(&self) -> u64 {
+        self.version()
+    }
+    fn required_keypoints(&self) -> Vec<String> {
+        crate::task_model::ResolvedModel::required_keypoints(self)
+    }
+    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String> {
+        self.score(points, keypoints).map_err(|e| e.to_string())
+    }
+}
