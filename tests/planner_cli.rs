@@ -1,0 +1,99 @@
+//! `keygrasp plan` on a synthetic capture written to disk: the JSON object of issue 4, and
+//! bad input (an unknown task for the class, a gripper file with a negative opening) as
+//! errors that say so.
+
+use keygrasp::sim::{render_scene, RenderConfig, SceneSpec};
+use std::process::Command;
+
+const ROOT: &str = env!("CARGO_MANIFEST_DIR");
+
+fn run(args: &[&str]) -> (bool, String, String) {
+    let out = Command::new(env!("CARGO_BIN_EXE_keygrasp"))
+        .arg("plan")
+        .args(args)
+        .output()
+        .expect("runs the binary");
+    (
+        out.status.success(),
+        String::from_utf8_lossy(&out.stdout).into_owned(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn plan_command_prints_the_issue_4_object_and_rejects_bad_input() {
+    let dir = tempfile::tempdir().unwrap();
+    let capture = dir.path().join("cup");
+    let spec = SceneSpec {
+        class: "cup".into(),
+        instance: 2,
+        seed: 3,
+        yaw_rad: 0.5,
+        scale: 1.0,
+    };
+    render_scene(&spec, &RenderConfig::default())
+        .unwrap()
+        .capture
+        .save(&capture)
+        .unwrap();
+    let capture = capture.to_str().unwrap();
+    let models = format!("{ROOT}/models");
+
+    let (ok, stdout, stderr) = run(&[
+        "--capture",
+        capture,
+        "--task",
+        "pour",
+        "--models",
+        &models,
+        "--json",
+    ]);
+    assert!(ok, "{stderr}");
+    let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
+    let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
+    assert_eq!(keys, ["dropped", "grasps", "timings_ms"]);
+    let dropped: u64 = v["dropped"]
+        .as_object()
+        .unwrap()
+        .values()
+        .map(|n| n.as_u64().unwrap())
+        .sum();
+    assert_eq!(
+        dropped as usize + v["grasps"].as_array().unwrap().len(),
+        135,
+        "{stdout}"
+    );
+    assert!(v["timings_ms"]["task_scoring"].as_f64().unwrap() >= 0.0);
+
+    let (ok, _, stderr) = run(&[
+        "--capture",
+        capture,
+        "--task",
+        "tool_use",
+        "--models",
+        &models,
+    ]);
+    assert!(!ok);
+    assert!(
+        stderr.contains("unknown task 'tool_use' for class 'cup'"),
+        "{stderr}"
+    );
+
+    let bad = dir.path().join("bad_hand.json");
+    let text = std::fs::read_to_string(format!("{ROOT}/models/grippers/panda_hand.json"))
+        .unwrap()
+        .replace("\"opening_min_m\": 0.0", "\"opening_min_m\": -0.02");
+    std::fs::write(&bad, text).unwrap();
+    let (ok, _, stderr) = run(&[
+        "--capture",
+        capture,
+        "--task",
+        "pour",
+        "--models",
+        &models,
+        "--gripper",
+        bad.to_str().unwrap(),
+    ]);
+    assert!(!ok);
+    assert!(stderr.contains("negative opening"), "{stderr}");
+}
