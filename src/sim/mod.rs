@@ -7,10 +7,12 @@
 //!
 //! Departures from the paper: the objects are procedural (the paper used real ones), so
 //! each class has parametric instances that vary in size, proportions and handle shape as
-//! in Fig. 1 and 2(a); instance 0 trains the shipped models and 1–3 are unseen. Each object
-//! is a union of closed solids in its own frame: resting on z = 0, its bounding box centred
-//! on x = y = 0; tools lie along x with the handle toward −x. Where each keypoint sits is
-//! written in [`cup`] and [`tools`].
+//! in Fig. 1 and 2(a); instance 0 trains the shipped models, 1–3 are unseen, and 4–99 are
+//! further unseen blends of 1–3. Each object is a union of closed solids in its own frame:
+//! resting on z = 0, its bounding box centred on x = y = 0; tools lie along x with the
+//! handle toward −x. Where each keypoint sits is written in the headers of `cup.rs` and
+//! `tools.rs`. Walls are at least 4 mm thick (a real spoon's 1–2 mm would not survive 2 mm
+//! voxels), which makes the steel spoons heavier (90–180 g) than real ones.
 
 mod cup;
 mod render;
@@ -30,8 +32,50 @@ pub const CLASSES: [&str; 6] = ["cup", "hammer", "screwdriver", "brush", "dustpa
 /// The instance whose exemplars train the shipped task models; evaluation uses 1, 2, 3.
 pub const TRAINING_INSTANCE: u32 = 0;
 
-/// Instances 0..INSTANCES exist for every class.
+/// Instances 0..INSTANCES of every class are hand-tabled (0 trains, 1–3 evaluate).
 pub const INSTANCES: u32 = 4;
+
+/// Instances INSTANCES..MAX_INSTANCES are further unseen ones, each a blend of two of the
+/// evaluation instances 1–3 (every dimension interpolated with one weight in [0.2, 0.8],
+/// materials taken from the nearer of the two), chosen deterministically from the class
+/// and the instance number.
+pub const MAX_INSTANCES: u32 = 100;
+
+/// Gives a parameter struct `blend(a, b, w)`: the listed fields interpolated, the `keep`
+/// fields (materials) copied from `a`.
+macro_rules! blendable {
+    ($t:ident { $($f:ident),* $(,)? } keep { $($k:ident),* $(,)? }) => {
+        impl $t {
+            pub(super) fn blend(a: &Self, b: &Self, w: f64) -> Self {
+                Self { $($f: a.$f + (b.$f - a.$f) * w,)* $($k: a.$k,)* }
+            }
+        }
+    };
+}
+pub(crate) use blendable;
+
+/// Parameters of `instance` from a class's table: the row itself for tabled instances,
+/// beyond them a blend of two evaluation rows (see [`MAX_INSTANCES`]).
+fn pick<T: Clone>(table: &[T], class: &str, instance: u32, blend: impl Fn(&T, &T, f64) -> T) -> T {
+    if let Some(row) = table.get(instance as usize) {
+        return row.clone();
+    }
+    use rand::{Rng, SeedableRng};
+    let salt = class.bytes().fold(0xcbf2_9ce4_8422_2325u64, |h, b| {
+        (h ^ b as u64).wrapping_mul(0x0100_0000_01b3)
+    });
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(salt ^ u64::from(instance));
+    let first = rng.random_range(1..table.len());
+    let second = 1 + (first - 1 + rng.random_range(1..table.len() - 1)) % (table.len() - 1);
+    let w: f64 = rng.random_range(0.2..0.8);
+    // materials come from the row the blend is nearer to
+    let (a, b, w) = if w <= 0.5 {
+        (first, second, w)
+    } else {
+        (second, first, 1.0 - w)
+    };
+    blend(&table[a], &table[b], w)
+}
 
 /// Why a synthetic object or scene could not be made.
 #[derive(Debug, thiserror::Error)]
@@ -40,7 +84,7 @@ pub enum SimError {
     #[error("unknown object class {0:?} (known: cup, hammer, screwdriver, brush, dustpan, spoon)")]
     UnknownClass(String),
     /// The class has no such instance.
-    #[error("class {class:?} has no instance {instance} (instances 0..{INSTANCES})")]
+    #[error("class {class:?} has no instance {instance} (instances 0..{MAX_INSTANCES})")]
     UnknownInstance {
         /// The class.
         class: String,
@@ -95,7 +139,7 @@ pub struct SimObject {
 }
 
 impl SimObject {
-    /// The part label of a triangle.
+    /// The part label of a triangle. Panics if `triangle` is not a triangle of the mesh.
     pub fn part_name(&self, triangle: usize) -> &str {
         &self.parts[self.triangle_part[triangle] as usize].name
     }
@@ -173,7 +217,7 @@ pub fn make_instance(class: &str, instance: u32) -> Result<SimObject, SimError> 
     if !CLASSES.contains(&class) {
         return Err(SimError::UnknownClass(class.to_string()));
     }
-    if instance >= INSTANCES.min(cup::INSTANCES).min(tools::INSTANCES) {
+    if instance >= MAX_INSTANCES {
         return Err(SimError::UnknownInstance {
             class: class.to_string(),
             instance,

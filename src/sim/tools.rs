@@ -22,6 +22,11 @@ use super::shapes::{cuboid, extrude_y, lathe, stitch, sweep, Assembly, Ring, Sol
 use super::{Built, Part};
 use crate::geometry::{Point3, Vector3};
 
+mod params;
+
+use params::{Brush, Dustpan, Hammer, Screwdriver, Spoon};
+use params::{BRUSHES, DUSTPANS, HAMMERS, SCREWDRIVERS, SPOONS};
+
 const STEEL: f64 = 7850.0;
 const WOOD: f64 = 700.0;
 const PLASTIC: f64 = 1100.0;
@@ -52,265 +57,9 @@ fn line(a: Point3, b: Point3, steps: usize) -> Vec<Point3> {
         .collect()
 }
 
-/// Screwdriver: handle length and radius, optional mid-handle bulge, shaft length and radius.
-struct Screwdriver {
-    handle_len: f64,
-    handle_radius: f64,
-    bulge: f64,
-    shaft_len: f64,
-    shaft_radius: f64,
-    handle_density: f64,
-}
-
-const SCREWDRIVERS: [Screwdriver; 4] = [
-    Screwdriver {
-        handle_len: 0.095,
-        handle_radius: 0.0135,
-        bulge: 0.0,
-        shaft_len: 0.100,
-        shaft_radius: 0.003,
-        handle_density: PLASTIC,
-    },
-    Screwdriver {
-        handle_len: 0.080,
-        handle_radius: 0.012,
-        bulge: 0.0,
-        shaft_len: 0.075,
-        shaft_radius: 0.0025,
-        handle_density: PLASTIC,
-    },
-    Screwdriver {
-        handle_len: 0.110,
-        handle_radius: 0.015,
-        bulge: 0.001,
-        shaft_len: 0.150,
-        shaft_radius: 0.0035,
-        handle_density: WOOD,
-    },
-    Screwdriver {
-        handle_len: 0.100,
-        handle_radius: 0.013,
-        bulge: 0.002,
-        shaft_len: 0.125,
-        shaft_radius: 0.003,
-        handle_density: PLASTIC,
-    },
-];
-
-/// Hammer: handle length and half-width (y) / half-height (z) at the grip, head length
-/// (y), width (x) and height (z).
-struct Hammer {
-    handle_len: f64,
-    half_width: f64,
-    half_height: f64,
-    taper: f64,
-    head_len: f64,
-    head_w: f64,
-    head_h: f64,
-}
-
-const HAMMERS: [Hammer; 4] = [
-    Hammer {
-        handle_len: 0.280,
-        half_width: 0.014,
-        half_height: 0.011,
-        taper: 0.85,
-        head_len: 0.110,
-        head_w: 0.026,
-        head_h: 0.026,
-    },
-    Hammer {
-        handle_len: 0.250,
-        half_width: 0.013,
-        half_height: 0.010,
-        taper: 0.9,
-        head_len: 0.100,
-        head_w: 0.024,
-        head_h: 0.024,
-    },
-    Hammer {
-        handle_len: 0.330,
-        half_width: 0.016,
-        half_height: 0.0125,
-        taper: 0.8,
-        head_len: 0.130,
-        head_w: 0.030,
-        head_h: 0.030,
-    },
-    Hammer {
-        handle_len: 0.300,
-        half_width: 0.015,
-        half_height: 0.011,
-        taper: 0.7,
-        head_len: 0.120,
-        head_w: 0.028,
-        head_h: 0.028,
-    },
-];
-
-/// Brush: handle length, half-width, half-height; block length (x), width (y), height (z).
-struct Brush {
-    handle_len: f64,
-    half_width: f64,
-    half_height: f64,
-    block_len: f64,
-    block_w: f64,
-    block_h: f64,
-}
-
-const BRUSHES: [Brush; 4] = [
-    Brush {
-        handle_len: 0.120,
-        half_width: 0.013,
-        half_height: 0.010,
-        block_len: 0.110,
-        block_w: 0.045,
-        block_h: 0.040,
-    },
-    Brush {
-        handle_len: 0.100,
-        half_width: 0.011,
-        half_height: 0.009,
-        block_len: 0.090,
-        block_w: 0.040,
-        block_h: 0.035,
-    },
-    Brush {
-        handle_len: 0.150,
-        half_width: 0.015,
-        half_height: 0.011,
-        block_len: 0.130,
-        block_w: 0.055,
-        block_h: 0.045,
-    },
-    Brush {
-        handle_len: 0.135,
-        half_width: 0.012,
-        half_height: 0.0095,
-        block_len: 0.100,
-        block_w: 0.050,
-        block_h: 0.038,
-    },
-];
-
-/// Dustpan: pan depth (x), width (y), back-wall height, front height of the side walls,
-/// wall thickness; handle length, half-width, half-height.
-struct Dustpan {
-    depth: f64,
-    width: f64,
-    back_h: f64,
-    front_h: f64,
-    wall: f64,
-    handle_len: f64,
-    half_width: f64,
-    half_height: f64,
-}
-
-const DUSTPANS: [Dustpan; 4] = [
-    Dustpan {
-        depth: 0.170,
-        width: 0.210,
-        back_h: 0.060,
-        front_h: 0.012,
-        wall: 0.005,
-        handle_len: 0.120,
-        half_width: 0.013,
-        half_height: 0.010,
-    },
-    Dustpan {
-        depth: 0.150,
-        width: 0.180,
-        back_h: 0.050,
-        front_h: 0.010,
-        wall: 0.005,
-        handle_len: 0.100,
-        half_width: 0.012,
-        half_height: 0.009,
-    },
-    Dustpan {
-        depth: 0.200,
-        width: 0.240,
-        back_h: 0.070,
-        front_h: 0.015,
-        wall: 0.006,
-        handle_len: 0.150,
-        half_width: 0.014,
-        half_height: 0.011,
-    },
-    Dustpan {
-        depth: 0.160,
-        width: 0.230,
-        back_h: 0.055,
-        front_h: 0.008,
-        wall: 0.0045,
-        handle_len: 0.140,
-        half_width: 0.012,
-        half_height: 0.0095,
-    },
-];
-
-/// Spoon: bowl half-width (y), elongation (x / y), depth, wall; handle length, half-width
-/// at the end, half-thickness.
-struct Spoon {
-    bowl_half_width: f64,
-    elongation: f64,
-    bowl_depth: f64,
-    wall: f64,
-    handle_len: f64,
-    half_width: f64,
-    half_thickness: f64,
-    density: f64,
-}
-
-const SPOONS: [Spoon; 4] = [
-    Spoon {
-        bowl_half_width: 0.021,
-        elongation: 1.5,
-        bowl_depth: 0.012,
-        wall: 0.004,
-        handle_len: 0.130,
-        half_width: 0.0075,
-        half_thickness: 0.003,
-        density: STEEL,
-    },
-    Spoon {
-        bowl_half_width: 0.018,
-        elongation: 1.4,
-        bowl_depth: 0.010,
-        wall: 0.004,
-        handle_len: 0.110,
-        half_width: 0.0065,
-        half_thickness: 0.0028,
-        density: STEEL,
-    },
-    Spoon {
-        bowl_half_width: 0.024,
-        elongation: 1.3,
-        bowl_depth: 0.015,
-        wall: 0.005,
-        handle_len: 0.170,
-        half_width: 0.009,
-        half_thickness: 0.0045,
-        density: WOOD,
-    },
-    Spoon {
-        bowl_half_width: 0.020,
-        elongation: 1.7,
-        bowl_depth: 0.011,
-        wall: 0.004,
-        handle_len: 0.150,
-        half_width: 0.0080,
-        half_thickness: 0.0032,
-        density: STEEL,
-    },
-];
-
-/// Number of tabled instances per tool class.
-pub(super) const INSTANCES: u32 = 4;
-
 /// Builds screwdriver `instance`.
 pub(super) fn screwdriver(instance: u32) -> Built {
-    let p = &SCREWDRIVERS[instance as usize];
+    let p = &super::pick(&SCREWDRIVERS, "screwdriver", instance, Screwdriver::blend);
     let (handle, shaft, tip) = (0u16, 1u16, 2u16);
     let (r, l) = (p.handle_radius, p.handle_len);
     // Built along z (lathe axis), then laid along +x resting on the table.
@@ -387,7 +136,7 @@ pub(super) fn screwdriver(instance: u32) -> Built {
 /// Builds hammer `instance`: steel head with its long axis along y, wooden handle along x
 /// rising slightly from the butt on the table to the head's mid-height.
 pub(super) fn hammer(instance: u32) -> Built {
-    let p = &HAMMERS[instance as usize];
+    let p = &super::pick(&HAMMERS, "hammer", instance, Hammer::blend);
     let (handle, head) = (0u16, 1u16);
     let butt = Point3::new(0.0, 0.0, p.half_height);
     let neck = Point3::new(p.handle_len, 0.0, 0.5 * p.head_h);
@@ -442,7 +191,7 @@ pub(super) fn hammer(instance: u32) -> Built {
 /// Builds brush `instance`: a block of bristles standing on the table, a handle sticking
 /// out of its back face in the upper part.
 pub(super) fn brush(instance: u32) -> Built {
-    let p = &BRUSHES[instance as usize];
+    let p = &super::pick(&BRUSHES, "brush", instance, Brush::blend);
     let (handle, head) = (0u16, 1u16);
     let z = 0.7 * p.block_h;
     let start = Point3::new(0.0, 0.0, z);
@@ -475,7 +224,7 @@ pub(super) fn brush(instance: u32) -> Built {
 /// Builds dustpan `instance`: floor plate, back wall, two side walls falling toward the
 /// open front, and a handle out of the back wall.
 pub(super) fn dustpan(instance: u32) -> Built {
-    let p = &DUSTPANS[instance as usize];
+    let p = &super::pick(&DUSTPANS, "dustpan", instance, Dustpan::blend);
     let (handle, pan) = (0u16, 1u16);
     let (w, t) = (p.width, p.wall);
     let x0 = p.handle_len;
@@ -523,7 +272,7 @@ pub(super) fn dustpan(instance: u32) -> Built {
 /// Builds spoon `instance`: a hollow elongated bowl resting on its bottom, and a flat
 /// handle sloping from just under the rim at the back of the bowl down to the table.
 pub(super) fn spoon(instance: u32) -> Built {
-    let p = &SPOONS[instance as usize];
+    let p = &super::pick(&SPOONS, "spoon", instance, Spoon::blend);
     let (handle, bowl) = (0u16, 1u16);
     let (a, d, wall, e) = (p.bowl_half_width, p.bowl_depth, p.wall, p.elongation);
     let arc = 16;
