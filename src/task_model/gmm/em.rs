@@ -220,3 +220,26 @@ fn m_step(
         covs: stats.covs,
     })
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn empty_component_is_reseeded_at_the_worst_explained_point() {
+        let rows: Vec<Vec<f64>> = (0..10)
+            .map(|i| vec![i as f64, (i * i) as f64 * 0.1])
+            .collect();
+        let data = Data::from_rows(&rows).expect("valid");
+        // Every point to component 0: component 1 is empty.
+        let resp: Vec<f64> = (0..10).flat_map(|_| [1.0, 0.0]).collect();
+        let mut log_norm = vec![-1.0; 10];
+        log_norm[7] = -50.0;
+        let state = m_step(&data, &resp, 2, 1e-6, Some(&log_norm)).expect("factorable");
+        assert_eq!(state.components[1].mean, rows[7]);
+        assert!((state.weights[0] - 10.0 / 11.0).abs() < 1e-9);
+        assert!((state.weights[1] - 1.0 / 11.0).abs() < 1e-9);
+        // The re-seeded covariance is the surviving component's, not a degenerate one.
+        assert_eq!(state.covs[4..8], state.covs[0..4]);
+    }
+}
