@@ -286,14 +286,25 @@ impl Stats {
                 for ((t, v), m) in diff.iter_mut().zip(x).zip(&means[j * d..(j + 1) * d]) {
                     *t = v - m;
                 }
-                add_outer(&mut covs[j * d * d..(j + 1) * d * d], &diff, r);
+                // Upper triangle only (the inner loop of every M-step); mirrored below.
+                let cov = &mut covs[j * d * d..(j + 1) * d * d];
+                for (a, &da) in diff.iter().enumerate() {
+                    let s = r * da;
+                    for (c, &db) in cov[a * d + a..(a + 1) * d].iter_mut().zip(&diff[a..]) {
+                        *c += s * db;
+                    }
+                }
             }
         }
         for j in 0..k {
             let cov = &mut covs[j * d * d..(j + 1) * d * d];
-            cov.iter_mut().for_each(|c| *c /= nk[j]);
-            for i in 0..d {
-                cov[i * d + i] += reg_covar;
+            for a in 0..d {
+                for b in a..d {
+                    let v = cov[a * d + b] / nk[j];
+                    cov[a * d + b] = v;
+                    cov[b * d + a] = v;
+                }
+                cov[a * d + a] += reg_covar;
             }
         }
         Stats { nk, means, covs }
