@@ -31,6 +31,11 @@ import sys
 import tempfile
 import time
 
+# One thread for numpy/scipy/scikit-learn, like the Rust fits: on a shared, loaded 2-core
+# machine oversubscribed BLAS/OpenMP threads would make scikit-learn look slower than it is.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 VENV = "/tmp/kg-bench-venv"
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

@@ -164,9 +164,10 @@ pub fn fit_dp_report(rows: &[Vec<f64>], config: &DpConfig) -> Result<FitReport, 
     let mut converged = false;
     for _ in 0..config.max_iter {
         let offsets = log_offsets(&post, data.d);
-        e_step(&data, &post.components, &offsets, &mut resp, &mut log_norm);
+        let (_, resp_log_resp) =
+            e_step(&data, &post.components, &offsets, &mut resp, &mut log_norm);
         post = update(&data, &resp, k, &prior, config.reg_covar)?;
-        let bound = lower_bound(&resp, &post, data.d);
+        let bound = lower_bound(-resp_log_resp, &post, data.d);
         objective.push(bound);
         if (bound - previous).abs() < config.tol {
             converged = true;
@@ -258,13 +259,9 @@ fn log_offsets(post: &Posterior, d: usize) -> Vec<f64> {
 
 /// scikit-learn's variational lower bound (up to constants): entropy of the responsibilities
 /// plus the Wishart and Beta normalisers and the mean-precision term of the posterior.
-fn lower_bound(resp: &[f64], post: &Posterior, d: usize) -> f64 {
+/// `entropy` is −Σ r ln r of the responsibilities from the E-step.
+fn lower_bound(entropy: f64, post: &Posterior, d: usize) -> f64 {
     let df = d as f64;
-    let entropy: f64 = -resp
-        .iter()
-        .filter(|&&r| r > 0.0)
-        .map(|r| r * r.ln())
-        .sum::<f64>();
     let mut wishart = 0.0;
     for (g, &nu) in post.components.iter().zip(&post.nu) {
         // ½ ln det W = −½ ln det C − (d/2) ln ν

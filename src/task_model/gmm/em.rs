@@ -145,7 +145,7 @@ fn run_once(data: &Data, config: &EmConfig, rng: &mut ChaCha8Rng) -> Result<Run,
     let mut previous = f64::NEG_INFINITY;
     let mut converged = false;
     for _ in 0..config.max_iter {
-        let total = e_step(
+        let (total, _) = e_step(
             data,
             &state.components,
             &state.log_weights,

@@ -149,6 +149,8 @@ pub(crate) struct Gaussian {
     pub chol: Vec<f64>,
     /// −(d/2) ln 2π − ½ ln det Σ: the log density at the mean.
     pub log_norm: f64,
+    /// 1 / Lᵢᵢ, so the triangular solve multiplies instead of divides.
+    pub inv_diag: Vec<f64>,
 }
 
 impl Gaussian {
@@ -158,10 +160,12 @@ impl Gaussian {
         let chol = cholesky(cov, d)?;
         let half_log_det: f64 = (0..d).map(|i| chol[i * d + i].ln()).sum();
         let log_norm = -0.5 * d as f64 * (2.0 * PI).ln() - half_log_det;
+        let inv_diag = (0..d).map(|i| 1.0 / chol[i * d + i]).collect();
         Some(Gaussian {
             mean,
             chol,
             log_norm,
+            inv_diag,
         })
     }
 
@@ -182,7 +186,7 @@ impl Gaussian {
             for (k, l) in row[..r].iter().enumerate() {
                 s -= l * scratch[k];
             }
-            let y = s / row[r];
+            let y = s * self.inv_diag[r];
             scratch[r] = y;
             total += y * y;
         }
@@ -196,46 +200,54 @@ impl Gaussian {
     }
 }
 
-/// ln Σ exp(vᵢ) without overflow; −∞ for an empty slice or when every term is −∞.
-pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
-    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if max == f64::NEG_INFINITY || max.is_nan() {
-        return max;
-    }
-    if max == f64::INFINITY {
-        return f64::INFINITY;
-    }
-    max + v.iter().map(|x| (x - max).exp()).sum::<f64>().ln()
-}
-
 /// One E-step: `log_resp[i·K + k] = offsets[k] + ln N(xᵢ | component k)` normalised over k,
 /// then exponentiated in place into responsibilities. Writes each point's normaliser into
-/// `log_norm` and returns their sum.
+/// `log_norm` and returns their sum and Σᵢₖ rᵢₖ ln rᵢₖ (the negative entropy).
 pub(crate) fn e_step(
     data: &Data,
     components: &[Gaussian],
     offsets: &[f64],
     resp: &mut [f64],
     log_norm: &mut [f64],
-) -> f64 {
+) -> (f64, f64) {
     let k = components.len();
     let mut scratch = vec![0.0; data.d];
-    let mut total = 0.0;
+    let mut total = (0.0, 0.0);
     for i in 0..data.n {
         let x = data.row(i);
         let row = &mut resp[i * k..(i + 1) * k];
         for ((r, g), off) in row.iter_mut().zip(components).zip(offsets) {
             *r = off + g.log_pdf(x, &mut scratch);
         }
-        let norm = log_sum_exp(row);
-        if norm.is_finite() {
-            row.iter_mut().for_each(|r| *r = (*r - norm).exp());
-        } else {
+        let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
             // Every component underflowed: share the point equally rather than produce NaN.
             row.iter_mut().for_each(|r| *r = 1.0 / k as f64);
+            log_norm[i] = max;
+            total.0 += max;
+            continue;
         }
+        // One exp per term serves both the normaliser and the responsibilities, and the
+        // entropy term r ln r = r (ln ρ − norm) needs no logarithm per term.
+        let mut sum = 0.0;
+        let mut weighted_log = 0.0;
+        for r in row.iter_mut() {
+            let shifted = *r - max;
+            let e = shifted.exp();
+            if e > 0.0 {
+                weighted_log += e * shifted;
+            }
+            *r = e;
+            sum += e;
+        }
+        let inv = 1.0 / sum;
+        row.iter_mut().for_each(|r| *r *= inv);
+        let ln_sum = sum.ln();
+        let norm = max + ln_sum;
+        // Σ r ln r = Σ (e/sum)(shifted − ln sum) = weighted_log / sum − ln sum
+        total.1 += weighted_log * inv - ln_sum;
         log_norm[i] = norm;
-        total += norm;
+        total.0 += norm;
     }
     total
 }
@@ -350,11 +362,39 @@ mod tests {
     }
 
     #[test]
-    fn log_sum_exp_is_safe_at_extremes() {
-        assert!((log_sum_exp(&[-1000.0, -1000.0]) - (-1000.0 + 2f64.ln())).abs() < 1e-12);
-        assert!((log_sum_exp(&[1000.0, 0.0]) - 1000.0).abs() < 1e-12);
-        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
-        assert_eq!(log_sum_exp(&[f64::NEG_INFINITY; 3]), f64::NEG_INFINITY);
+    fn e_step_normalises_and_returns_the_entropy_term() {
+        let rows = vec![vec![0.0], vec![0.9], vec![400.0]];
+        let data = Data::from_rows(&rows).expect("valid");
+        let comps = [
+            Gaussian::new(vec![0.0], &[1.0]).expect("pd"),
+            Gaussian::new(vec![1.0], &[0.25]).expect("pd"),
+        ];
+        let offsets = [0.3f64.ln(), 0.7f64.ln()];
+        let (mut resp, mut log_norm) = (vec![0.0; 6], vec![0.0; 3]);
+        let (total, r_ln_r) = e_step(&data, &comps, &offsets, &mut resp, &mut log_norm);
+        let mut s = [0.0];
+        let mut expected_total = 0.0;
+        let mut expected_r_ln_r = 0.0;
+        for (i, x) in rows.iter().enumerate() {
+            let p: Vec<f64> = (0..2)
+                .map(|k| offsets[k] + comps[k].log_pdf(x, &mut s))
+                .collect();
+            let m = p[0].max(p[1]);
+            let norm = m + ((p[0] - m).exp() + (p[1] - m).exp()).ln();
+            assert!((log_norm[i] - norm).abs() < 1e-9 * norm.abs().max(1.0));
+            assert!((resp[2 * i] + resp[2 * i + 1] - 1.0).abs() < 1e-12);
+            expected_total += norm;
+            for lp in &p {
+                let r = (lp - norm).exp();
+                if r > 0.0 {
+                    expected_r_ln_r += r * (lp - norm);
+                }
+            }
+        }
+        // The far point (400 σ out) stays finite and goes wholly to the wider component.
+        assert!(total.is_finite() && resp[4] > 0.999_999);
+        assert!((total - expected_total).abs() < 1e-9 * expected_total.abs());
+        assert!((r_ln_r - expected_r_ln_r).abs() < 1e-9);
     }
 
     #[test]
