@@ -79,12 +79,18 @@ def synthetic_datasets(seed):
     return {"datasets": sets}
 
 
-def mixture_log_density(x, weights, means, covariances):
+def mixture_log_density(x, weights, means, precisions_cholesky):
+    """Mean ln sum_k w_k N(x | m_k, C_k), from scikit-learn's own precision Cholesky factors."""
     import numpy as np
     from scipy.special import logsumexp
-    from scipy.stats import multivariate_normal
 
-    terms = [np.log(w) + multivariate_normal(m, c).logpdf(x) for w, m, c in zip(weights, means, covariances) if w > 0]
+    d = x.shape[1]
+    terms = []
+    for w, m, p in zip(weights, means, precisions_cholesky):
+        if w <= 0:
+            continue
+        y = (x - m) @ p
+        terms.append(np.log(w) - 0.5 * d * np.log(2 * np.pi) + np.sum(np.log(np.diag(p))) - 0.5 * np.sum(y * y, axis=1))
     return float(np.mean(logsumexp(np.vstack(terms), axis=0)))
 
 
@@ -116,7 +122,7 @@ def sklearn_fits(ds, args):
                 start = time.perf_counter()
                 model.fit(train)
                 times.append((time.perf_counter() - start) * 1e3)
-            density.append(mixture_log_density(test, model.weights_, model.means_, model.covariances_))
+            density.append(mixture_log_density(test, model.weights_, model.means_, model.precisions_cholesky_))
             score.append(float(model.score(test)))
             comps.append(int(np.sum(model.weights_ > args.prune_weight)))
             iters.append(model.n_iter_)
@@ -156,7 +162,7 @@ def main():
     parser.add_argument("--dp-max-iter", type=int, default=500)
     parser.add_argument("--tol", type=float, default=1e-3)
     parser.add_argument("--reg-covar", type=float, default=1e-6)
-    parser.add_argument("--prune-weight", type=float, default=0.01)
+    parser.add_argument("--prune-weight", type=float, default=0.001)
     parser.add_argument("--json", action="store_true", help="also print the full results as JSON")
     args = parser.parse_args()
     ensure_venv()
@@ -198,8 +204,19 @@ def main():
             results.append({"dataset": ds["name"], "method": method, "sklearn": s, "ours": o,
                             "speedup": speedup, "test_ll_diff_pct": diff_pct})
     print()
+    for method in ("em", "dp"):
+        rows = [r for r in results if r["method"] == method]
+        speedups = sorted(r["speedup"] for r in rows)
+        sk_total = sum(r["sklearn"]["test_density_ll"] for r in rows)
+        our_total = sum(r["ours"]["test_mean_log_likelihood"] for r in rows)
+        sk_abs = sum(abs(r["sklearn"]["test_density_ll"]) for r in rows)
+        within = sum(1 for r in rows if r["test_ll_diff_pct"] >= -2.0)
+        print(f"{method}: speedup min {speedups[0]:.1f}x, median {statistics.median(speedups):.1f}x over {len(rows)} datasets; "
+              f"mean held-out LL sklearn {sk_total / len(rows):.4f}, ours {our_total / len(rows):.4f} "
+              f"(pooled difference {100.0 * (our_total - sk_total) / sk_abs:+.2f} % of sum |sklearn|); "
+              f"{within}/{len(rows)} datasets within -2 %")
     print(f"slowest speedup: {worst_speedup:.1f}x (goal >= 10x): {'PASS' if worst_speedup >= 10 else 'FAIL'}")
-    print(f"worst held-out log-likelihood difference: {worst_ll:+.2f} % of |sklearn| (goal >= -2 %): "
+    print(f"worst single-dataset held-out log-likelihood difference: {worst_ll:+.2f} % of |sklearn| (goal >= -2 %): "
           f"{'PASS' if worst_ll >= -2.0 else 'FAIL'}")
     if args.json:
         print(json.dumps(results, indent=2))

@@ -54,7 +54,7 @@ struct Args {
     #[arg(long, default_value_t = 1e-6)]
     reg_covar: f64,
     /// DP components below this weight are pruned.
-    #[arg(long, default_value_t = 0.01)]
+    #[arg(long, default_value_t = 0.001)]
     prune_weight: f64,
 }
 

@@ -39,7 +39,9 @@ pub struct DpConfig {
     pub tol: f64,
     /// Added to covariance diagonals (≥ 0).
     pub reg_covar: f64,
-    /// Components with an expected weight below this are removed (in [0, 1)).
+    /// Components with an expected weight below this are removed (in [0, 1)); default 1e-3.
+    /// On the encoded exemplar data 1e-2 already cut components that held test points
+    /// (held-out log-likelihood 4 % below scikit-learn's unpruned mixture, 2.7 % at 1e-3).
     pub prune_weight: f64,
     /// Seed of the k-means++ initialisation.
     pub seed: u64,
@@ -55,7 +57,7 @@ impl Default for DpConfig {
             max_iter: 500,
             tol: 1e-3,
             reg_covar: 1e-6,
-            prune_weight: 0.01,
+            prune_weight: 1e-3,
             seed: 0,
         }
     }
