@@ -129,6 +129,7 @@ def sklearn_fits(ds, args):
             converged += int(model.converged_)
         out[method] = {
             "fit_ms_median": statistics.median(times),
+            "fit_ms_min": min(times),
             "test_density_ll": statistics.mean(density),
             "test_score": statistics.mean(score),
             "mean_components_above_prune": statistics.mean(comps),
@@ -183,7 +184,7 @@ def main():
     rust = {d["name"]: d for d in run_rust(data_path, args)["datasets"]}
     results = []
     header = (f"{'dataset':<24} {'method':<4} {'n':>5} {'d':>2} {'sk ms':>9} {'ours ms':>9} {'speedup':>8} "
-              f"{'sk LL':>9} {'ours LL':>9} {'LL diff %':>9} {'sk score()':>10} {'sk K':>5} {'our K':>5}")
+              f"{'min-speedup':>11} {'sk LL':>9} {'ours LL':>9} {'LL diff %':>9} {'sk score()':>10} {'sk K':>5} {'our K':>5}")
     print(header)
     print("-" * len(header))
     worst_speedup, worst_ll = float("inf"), float("inf")
@@ -193,25 +194,28 @@ def main():
         for method in ("em", "dp"):
             s, o = sk[method], ours[method]
             speedup = s["fit_ms_median"] / o["fit_ms_median"]
+            min_speedup = s["fit_ms_min"] / min(o["fit_ms_all"])
             sk_ll, our_ll = s["test_density_ll"], o["test_mean_log_likelihood"]
             diff_pct = 100.0 * (our_ll - sk_ll) / abs(sk_ll)
             worst_speedup = min(worst_speedup, speedup)
             worst_ll = min(worst_ll, diff_pct)
             print(f"{ds['name']:<24} {method:<4} {len(ds['train']):>5} {len(ds['train'][0]):>2} "
-                  f"{s['fit_ms_median']:>9.2f} {o['fit_ms_median']:>9.3f} {speedup:>7.1f}x "
+                  f"{s['fit_ms_median']:>9.2f} {o['fit_ms_median']:>9.3f} {speedup:>7.1f}x {min_speedup:>10.1f}x "
                   f"{sk_ll:>9.4f} {our_ll:>9.4f} {diff_pct:>+9.2f} {s['test_score']:>10.4f} "
                   f"{s['mean_components_above_prune']:>5.1f} {o['mean_components']:>5.1f}")
             results.append({"dataset": ds["name"], "method": method, "sklearn": s, "ours": o,
-                            "speedup": speedup, "test_ll_diff_pct": diff_pct})
+                            "speedup": speedup, "min_speedup": min_speedup, "test_ll_diff_pct": diff_pct})
     print()
     for method in ("em", "dp"):
         rows = [r for r in results if r["method"] == method]
         speedups = sorted(r["speedup"] for r in rows)
+        min_speedups = sorted(r["min_speedup"] for r in rows)
         sk_total = sum(r["sklearn"]["test_density_ll"] for r in rows)
         our_total = sum(r["ours"]["test_mean_log_likelihood"] for r in rows)
         sk_abs = sum(abs(r["sklearn"]["test_density_ll"]) for r in rows)
         within = sum(1 for r in rows if r["test_ll_diff_pct"] >= -2.0)
-        print(f"{method}: speedup min {speedups[0]:.1f}x, median {statistics.median(speedups):.1f}x over {len(rows)} datasets; "
+        print(f"{method}: speedup (of median times) min {speedups[0]:.1f}x, median {statistics.median(speedups):.1f}x; "
+              f"of fastest runs min {min_speedups[0]:.1f}x, median {statistics.median(min_speedups):.1f}x; over {len(rows)} datasets; "
               f"mean held-out LL sklearn {sk_total / len(rows):.4f}, ours {our_total / len(rows):.4f} "
               f"(pooled difference {100.0 * (our_total - sk_total) / sk_abs:+.2f} % of sum |sklearn|); "
               f"{within}/{len(rows)} datasets within -2 %")
