@@ -252,6 +252,12 @@ pub(crate) fn e_step(
     total
 }
 
+/// Responsibilities below this are left out of the sufficient statistics: with K components
+/// most points belong to one or two, and the rest add less than 1e-12 of a point each (the
+/// counts move by < n·1e-12, far inside any convergence tolerance) while costing most of the
+/// M-step's time.
+const NEGLIGIBLE_RESP: f64 = 1e-12;
+
 /// Responsibility-weighted sufficient statistics (scikit-learn's
 /// `_estimate_gaussian_parameters`): per component the soft count `nk` (plus 10 ε so empty
 /// components divide safely), the weighted mean, and the weighted covariance with `reg_covar`
@@ -273,7 +279,7 @@ impl Stats {
         for i in 0..data.n {
             let x = data.row(i);
             for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
-                if r == 0.0 {
+                if r < NEGLIGIBLE_RESP {
                     continue;
                 }
                 nk[j] += r;
@@ -292,7 +298,7 @@ impl Stats {
         for i in 0..data.n {
             let x = data.row(i);
             for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
-                if r == 0.0 {
+                if r < NEGLIGIBLE_RESP {
                     continue;
                 }
                 for ((t, v), m) in diff.iter_mut().zip(x).zip(&means[j * d..(j + 1) * d]) {
