@@ -106,14 +106,19 @@ impl Data {
     }
 }
 
-/// `m += scale · v vᵀ` for a d × d row-major `m`.
+/// `m += scale · v vᵀ` for a d × d row-major `m`, adding the same value to both triangles so
+/// a symmetric `m` stays exactly symmetric (the factor reads one triangle, files store both).
 #[inline]
 pub(crate) fn add_outer(m: &mut [f64], v: &[f64], scale: f64) {
     let d = v.len();
     for (r, &vr) in v.iter().enumerate() {
         let s = scale * vr;
-        for (c, &vc) in v.iter().enumerate() {
-            m[r * d + c] += s * vc;
+        for (c, &vc) in v.iter().enumerate().skip(r) {
+            let add = s * vc;
+            m[r * d + c] += add;
+            if c != r {
+                m[c * d + r] += add;
+            }
         }
     }
 }
@@ -274,56 +279,48 @@ impl Stats {
     /// Statistics of `data` under the n × K responsibilities `resp`.
     pub fn new(data: &Data, resp: &[f64], k: usize, reg_covar: f64) -> Stats {
         let d = data.d;
+        // One pass over the data: Σ r x and Σ r x xᵀ about the data mean (centring keeps the
+        // E[xxᵀ] − μμᵀ subtraction well conditioned), instead of a second pass for Σ r (x−μ)(x−μ)ᵀ.
+        let centre = data.mean();
         let mut nk = vec![10.0 * f64::EPSILON; k];
         let mut means = vec![0.0; k * d];
+        let mut covs = vec![0.0; k * d * d];
+        let mut xc = vec![0.0; d];
         for i in 0..data.n {
-            let x = data.row(i);
+            for ((t, v), c) in xc.iter_mut().zip(data.row(i)).zip(&centre) {
+                *t = v - c;
+            }
             for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
                 if r < NEGLIGIBLE_RESP {
                     continue;
                 }
                 nk[j] += r;
-                for (m, v) in means[j * d..(j + 1) * d].iter_mut().zip(x) {
+                for (m, v) in means[j * d..(j + 1) * d].iter_mut().zip(&xc) {
                     *m += r * v;
                 }
-            }
-        }
-        for j in 0..k {
-            means[j * d..(j + 1) * d]
-                .iter_mut()
-                .for_each(|m| *m /= nk[j]);
-        }
-        let mut covs = vec![0.0; k * d * d];
-        let mut diff = vec![0.0; d];
-        for i in 0..data.n {
-            let x = data.row(i);
-            for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
-                if r < NEGLIGIBLE_RESP {
-                    continue;
-                }
-                for ((t, v), m) in diff.iter_mut().zip(x).zip(&means[j * d..(j + 1) * d]) {
-                    *t = v - m;
-                }
-                // Upper triangle only (the inner loop of every M-step); mirrored below.
+                // Upper triangle only; mirrored below.
                 let cov = &mut covs[j * d * d..(j + 1) * d * d];
-                for (a, &da) in diff.iter().enumerate() {
+                for (a, &da) in xc.iter().enumerate() {
                     let s = r * da;
-                    for (c, &db) in cov[a * d + a..(a + 1) * d].iter_mut().zip(&diff[a..]) {
+                    for (c, &db) in cov[a * d + a..(a + 1) * d].iter_mut().zip(&xc[a..]) {
                         *c += s * db;
                     }
                 }
             }
         }
         for j in 0..k {
+            let mean = &mut means[j * d..(j + 1) * d];
+            mean.iter_mut().for_each(|m| *m /= nk[j]);
             let cov = &mut covs[j * d * d..(j + 1) * d * d];
             for a in 0..d {
                 for b in a..d {
-                    let v = cov[a * d + b] / nk[j];
+                    let v = cov[a * d + b] / nk[j] - mean[a] * mean[b];
                     cov[a * d + b] = v;
                     cov[b * d + a] = v;
                 }
                 cov[a * d + a] += reg_covar;
             }
+            mean.iter_mut().zip(&centre).for_each(|(m, c)| *m += c);
         }
         Stats { nk, means, covs }
     }

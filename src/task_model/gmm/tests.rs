@@ -206,7 +206,10 @@ fn json_round_trip_keeps_the_density() {
     let json = serde_json::to_string(&gmm).expect("json");
     let back: Gmm = serde_json::from_str(&json).expect("parse");
     for x in [[0.0, 0.0], [4.0, 1.0], [30.0, -20.0]] {
-        assert_eq!(gmm.log_pdf(&x), back.log_pdf(&x));
+        // Equal up to the last-bit renormalisation of the weights on load.
+        assert!(
+            (gmm.log_pdf(&x) - back.log_pdf(&x)).abs() < 1e-12 * gmm.log_pdf(&x).abs().max(1.0)
+        );
     }
 }
 
