@@ -31,6 +31,11 @@ import sys
 import tempfile
 import time
 
+# One thread for numpy/scipy/scikit-learn, like the Rust fits: on a shared, loaded 2-core
+# machine oversubscribed BLAS/OpenMP threads would make scikit-learn look slower than it is.
+for _var in ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_var, "1")
+
 VENV = "/tmp/kg-bench-venv"
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -74,12 +79,18 @@ def synthetic_datasets(seed):
     return {"datasets": sets}
 
 
-def mixture_log_density(x, weights, means, covariances):
+def mixture_log_density(x, weights, means, precisions_cholesky):
+    """Mean ln sum_k w_k N(x | m_k, C_k), from scikit-learn's own precision Cholesky factors."""
     import numpy as np
     from scipy.special import logsumexp
-    from scipy.stats import multivariate_normal
 
-    terms = [np.log(w) + multivariate_normal(m, c).logpdf(x) for w, m, c in zip(weights, means, covariances) if w > 0]
+    d = x.shape[1]
+    terms = []
+    for w, m, p in zip(weights, means, precisions_cholesky):
+        if w <= 0:
+            continue
+        y = (x - m) @ p
+        terms.append(np.log(w) - 0.5 * d * np.log(2 * np.pi) + np.sum(np.log(np.diag(p))) - 0.5 * np.sum(y * y, axis=1))
     return float(np.mean(logsumexp(np.vstack(terms), axis=0)))
 
 
@@ -111,13 +122,14 @@ def sklearn_fits(ds, args):
                 start = time.perf_counter()
                 model.fit(train)
                 times.append((time.perf_counter() - start) * 1e3)
-            density.append(mixture_log_density(test, model.weights_, model.means_, model.covariances_))
+            density.append(mixture_log_density(test, model.weights_, model.means_, model.precisions_cholesky_))
             score.append(float(model.score(test)))
             comps.append(int(np.sum(model.weights_ > args.prune_weight)))
             iters.append(model.n_iter_)
             converged += int(model.converged_)
         out[method] = {
             "fit_ms_median": statistics.median(times),
+            "fit_ms_min": min(times),
             "test_density_ll": statistics.mean(density),
             "test_score": statistics.mean(score),
             "mean_components_above_prune": statistics.mean(comps),
@@ -151,7 +163,7 @@ def main():
     parser.add_argument("--dp-max-iter", type=int, default=500)
     parser.add_argument("--tol", type=float, default=1e-3)
     parser.add_argument("--reg-covar", type=float, default=1e-6)
-    parser.add_argument("--prune-weight", type=float, default=0.01)
+    parser.add_argument("--prune-weight", type=float, default=0.001)
     parser.add_argument("--json", action="store_true", help="also print the full results as JSON")
     args = parser.parse_args()
     ensure_venv()
@@ -172,7 +184,7 @@ def main():
     rust = {d["name"]: d for d in run_rust(data_path, args)["datasets"]}
     results = []
     header = (f"{'dataset':<24} {'method':<4} {'n':>5} {'d':>2} {'sk ms':>9} {'ours ms':>9} {'speedup':>8} "
-              f"{'sk LL':>9} {'ours LL':>9} {'LL diff %':>9} {'sk score()':>10} {'sk K':>5} {'our K':>5}")
+              f"{'min-speedup':>11} {'sk LL':>9} {'ours LL':>9} {'LL diff %':>9} {'sk score()':>10} {'sk K':>5} {'our K':>5}")
     print(header)
     print("-" * len(header))
     worst_speedup, worst_ll = float("inf"), float("inf")
@@ -182,19 +194,33 @@ def main():
         for method in ("em", "dp"):
             s, o = sk[method], ours[method]
             speedup = s["fit_ms_median"] / o["fit_ms_median"]
+            min_speedup = s["fit_ms_min"] / min(o["fit_ms_all"])
             sk_ll, our_ll = s["test_density_ll"], o["test_mean_log_likelihood"]
             diff_pct = 100.0 * (our_ll - sk_ll) / abs(sk_ll)
             worst_speedup = min(worst_speedup, speedup)
             worst_ll = min(worst_ll, diff_pct)
             print(f"{ds['name']:<24} {method:<4} {len(ds['train']):>5} {len(ds['train'][0]):>2} "
-                  f"{s['fit_ms_median']:>9.2f} {o['fit_ms_median']:>9.3f} {speedup:>7.1f}x "
+                  f"{s['fit_ms_median']:>9.2f} {o['fit_ms_median']:>9.3f} {speedup:>7.1f}x {min_speedup:>10.1f}x "
                   f"{sk_ll:>9.4f} {our_ll:>9.4f} {diff_pct:>+9.2f} {s['test_score']:>10.4f} "
                   f"{s['mean_components_above_prune']:>5.1f} {o['mean_components']:>5.1f}")
             results.append({"dataset": ds["name"], "method": method, "sklearn": s, "ours": o,
-                            "speedup": speedup, "test_ll_diff_pct": diff_pct})
+                            "speedup": speedup, "min_speedup": min_speedup, "test_ll_diff_pct": diff_pct})
     print()
+    for method in ("em", "dp"):
+        rows = [r for r in results if r["method"] == method]
+        speedups = sorted(r["speedup"] for r in rows)
+        min_speedups = sorted(r["min_speedup"] for r in rows)
+        sk_total = sum(r["sklearn"]["test_density_ll"] for r in rows)
+        our_total = sum(r["ours"]["test_mean_log_likelihood"] for r in rows)
+        sk_abs = sum(abs(r["sklearn"]["test_density_ll"]) for r in rows)
+        within = sum(1 for r in rows if r["test_ll_diff_pct"] >= -2.0)
+        print(f"{method}: speedup (of median times) min {speedups[0]:.1f}x, median {statistics.median(speedups):.1f}x; "
+              f"of fastest runs min {min_speedups[0]:.1f}x, median {statistics.median(min_speedups):.1f}x; over {len(rows)} datasets; "
+              f"mean held-out LL sklearn {sk_total / len(rows):.4f}, ours {our_total / len(rows):.4f} "
+              f"(pooled difference {100.0 * (our_total - sk_total) / sk_abs:+.2f} % of sum |sklearn|); "
+              f"{within}/{len(rows)} datasets within -2 %")
     print(f"slowest speedup: {worst_speedup:.1f}x (goal >= 10x): {'PASS' if worst_speedup >= 10 else 'FAIL'}")
-    print(f"worst held-out log-likelihood difference: {worst_ll:+.2f} % of |sklearn| (goal >= -2 %): "
+    print(f"worst single-dataset held-out log-likelihood difference: {worst_ll:+.2f} % of |sklearn| (goal >= -2 %): "
           f"{'PASS' if worst_ll >= -2.0 else 'FAIL'}")
     if args.json:
         print(json.dumps(results, indent=2))

@@ -106,14 +106,19 @@ impl Data {
     }
 }
 
-/// `m += scale · v vᵀ` for a d × d row-major `m`.
+/// `m += scale · v vᵀ` for a d × d row-major `m`, adding the same value to both triangles so
+/// a symmetric `m` stays exactly symmetric (the factor reads one triangle, files store both).
 #[inline]
 pub(crate) fn add_outer(m: &mut [f64], v: &[f64], scale: f64) {
     let d = v.len();
     for (r, &vr) in v.iter().enumerate() {
         let s = scale * vr;
-        for (c, &vc) in v.iter().enumerate() {
-            m[r * d + c] += s * vc;
+        for (c, &vc) in v.iter().enumerate().skip(r) {
+            let add = s * vc;
+            m[r * d + c] += add;
+            if c != r {
+                m[c * d + r] += add;
+            }
         }
     }
 }
@@ -149,6 +154,8 @@ pub(crate) struct Gaussian {
     pub chol: Vec<f64>,
     /// −(d/2) ln 2π − ½ ln det Σ: the log density at the mean.
     pub log_norm: f64,
+    /// 1 / Lᵢᵢ, so the triangular solve multiplies instead of divides.
+    pub inv_diag: Vec<f64>,
 }
 
 impl Gaussian {
@@ -158,10 +165,12 @@ impl Gaussian {
         let chol = cholesky(cov, d)?;
         let half_log_det: f64 = (0..d).map(|i| chol[i * d + i].ln()).sum();
         let log_norm = -0.5 * d as f64 * (2.0 * PI).ln() - half_log_det;
+        let inv_diag = (0..d).map(|i| 1.0 / chol[i * d + i]).collect();
         Some(Gaussian {
             mean,
             chol,
             log_norm,
+            inv_diag,
         })
     }
 
@@ -182,7 +191,7 @@ impl Gaussian {
             for (k, l) in row[..r].iter().enumerate() {
                 s -= l * scratch[k];
             }
-            let y = s / row[r];
+            let y = s * self.inv_diag[r];
             scratch[r] = y;
             total += y * y;
         }
@@ -196,49 +205,63 @@ impl Gaussian {
     }
 }
 
-/// ln Σ exp(vᵢ) without overflow; −∞ for an empty slice or when every term is −∞.
-pub(crate) fn log_sum_exp(v: &[f64]) -> f64 {
-    let max = v.iter().copied().fold(f64::NEG_INFINITY, f64::max);
-    if max == f64::NEG_INFINITY || max.is_nan() {
-        return max;
-    }
-    if max == f64::INFINITY {
-        return f64::INFINITY;
-    }
-    max + v.iter().map(|x| (x - max).exp()).sum::<f64>().ln()
-}
-
 /// One E-step: `log_resp[i·K + k] = offsets[k] + ln N(xᵢ | component k)` normalised over k,
 /// then exponentiated in place into responsibilities. Writes each point's normaliser into
-/// `log_norm` and returns their sum.
+/// `log_norm` and returns their sum and Σᵢₖ rᵢₖ ln rᵢₖ (the negative entropy).
 pub(crate) fn e_step(
     data: &Data,
     components: &[Gaussian],
     offsets: &[f64],
     resp: &mut [f64],
     log_norm: &mut [f64],
-) -> f64 {
+) -> (f64, f64) {
     let k = components.len();
     let mut scratch = vec![0.0; data.d];
-    let mut total = 0.0;
+    let mut total = (0.0, 0.0);
     for i in 0..data.n {
         let x = data.row(i);
         let row = &mut resp[i * k..(i + 1) * k];
         for ((r, g), off) in row.iter_mut().zip(components).zip(offsets) {
             *r = off + g.log_pdf(x, &mut scratch);
         }
-        let norm = log_sum_exp(row);
-        if norm.is_finite() {
-            row.iter_mut().for_each(|r| *r = (*r - norm).exp());
-        } else {
+        let max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !max.is_finite() {
             // Every component underflowed: share the point equally rather than produce NaN.
             row.iter_mut().for_each(|r| *r = 1.0 / k as f64);
+            log_norm[i] = max;
+            total.0 += max;
+            continue;
         }
+        // One exp per term serves both the normaliser and the responsibilities, and the
+        // entropy term r ln r = r (ln ρ − norm) needs no logarithm per term.
+        let mut sum = 0.0;
+        let mut weighted_log = 0.0;
+        for r in row.iter_mut() {
+            let shifted = *r - max;
+            let e = shifted.exp();
+            if e > 0.0 {
+                weighted_log += e * shifted;
+            }
+            *r = e;
+            sum += e;
+        }
+        let inv = 1.0 / sum;
+        row.iter_mut().for_each(|r| *r *= inv);
+        let ln_sum = sum.ln();
+        let norm = max + ln_sum;
+        // Σ r ln r = Σ (e/sum)(shifted − ln sum) = weighted_log / sum − ln sum
+        total.1 += weighted_log * inv - ln_sum;
         log_norm[i] = norm;
-        total += norm;
+        total.0 += norm;
     }
     total
 }
+
+/// Responsibilities below this are left out of the sufficient statistics: with K components
+/// most points belong to one or two, and the rest add less than 1e-12 of a point each (the
+/// counts move by < n·1e-12, far inside any convergence tolerance) while costing most of the
+/// M-step's time.
+const NEGLIGIBLE_RESP: f64 = 1e-12;
 
 /// Responsibility-weighted sufficient statistics (scikit-learn's
 /// `_estimate_gaussian_parameters`): per component the soft count `nk` (plus 10 ε so empty
@@ -256,45 +279,48 @@ impl Stats {
     /// Statistics of `data` under the n × K responsibilities `resp`.
     pub fn new(data: &Data, resp: &[f64], k: usize, reg_covar: f64) -> Stats {
         let d = data.d;
+        // One pass over the data: Σ r x and Σ r x xᵀ about the data mean (centring keeps the
+        // E[xxᵀ] − μμᵀ subtraction well conditioned), instead of a second pass for Σ r (x−μ)(x−μ)ᵀ.
+        let centre = data.mean();
         let mut nk = vec![10.0 * f64::EPSILON; k];
         let mut means = vec![0.0; k * d];
+        let mut covs = vec![0.0; k * d * d];
+        let mut xc = vec![0.0; d];
         for i in 0..data.n {
-            let x = data.row(i);
+            for ((t, v), c) in xc.iter_mut().zip(data.row(i)).zip(&centre) {
+                *t = v - c;
+            }
             for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
-                if r == 0.0 {
+                if r < NEGLIGIBLE_RESP {
                     continue;
                 }
                 nk[j] += r;
-                for (m, v) in means[j * d..(j + 1) * d].iter_mut().zip(x) {
+                for (m, v) in means[j * d..(j + 1) * d].iter_mut().zip(&xc) {
                     *m += r * v;
                 }
+                // Upper triangle only; mirrored below.
+                let cov = &mut covs[j * d * d..(j + 1) * d * d];
+                for (a, &da) in xc.iter().enumerate() {
+                    let s = r * da;
+                    for (c, &db) in cov[a * d + a..(a + 1) * d].iter_mut().zip(&xc[a..]) {
+                        *c += s * db;
+                    }
+                }
             }
         }
         for j in 0..k {
-            means[j * d..(j + 1) * d]
-                .iter_mut()
-                .for_each(|m| *m /= nk[j]);
-        }
-        let mut covs = vec![0.0; k * d * d];
-        let mut diff = vec![0.0; d];
-        for i in 0..data.n {
-            let x = data.row(i);
-            for (j, &r) in resp[i * k..(i + 1) * k].iter().enumerate() {
-                if r == 0.0 {
-                    continue;
-                }
-                for ((t, v), m) in diff.iter_mut().zip(x).zip(&means[j * d..(j + 1) * d]) {
-                    *t = v - m;
-                }
-                add_outer(&mut covs[j * d * d..(j + 1) * d * d], &diff, r);
-            }
-        }
-        for j in 0..k {
+            let mean = &mut means[j * d..(j + 1) * d];
+            mean.iter_mut().for_each(|m| *m /= nk[j]);
             let cov = &mut covs[j * d * d..(j + 1) * d * d];
-            cov.iter_mut().for_each(|c| *c /= nk[j]);
-            for i in 0..d {
-                cov[i * d + i] += reg_covar;
+            for a in 0..d {
+                for b in a..d {
+                    let v = cov[a * d + b] / nk[j] - mean[a] * mean[b];
+                    cov[a * d + b] = v;
+                    cov[b * d + a] = v;
+                }
+                cov[a * d + a] += reg_covar;
             }
+            mean.iter_mut().zip(&centre).for_each(|(m, c)| *m += c);
         }
         Stats { nk, means, covs }
     }
@@ -339,11 +365,39 @@ mod tests {
     }
 
     #[test]
-    fn log_sum_exp_is_safe_at_extremes() {
-        assert!((log_sum_exp(&[-1000.0, -1000.0]) - (-1000.0 + 2f64.ln())).abs() < 1e-12);
-        assert!((log_sum_exp(&[1000.0, 0.0]) - 1000.0).abs() < 1e-12);
-        assert_eq!(log_sum_exp(&[]), f64::NEG_INFINITY);
-        assert_eq!(log_sum_exp(&[f64::NEG_INFINITY; 3]), f64::NEG_INFINITY);
+    fn e_step_normalises_and_returns_the_entropy_term() {
+        let rows = vec![vec![0.0], vec![0.9], vec![400.0]];
+        let data = Data::from_rows(&rows).expect("valid");
+        let comps = [
+            Gaussian::new(vec![0.0], &[1.0]).expect("pd"),
+            Gaussian::new(vec![1.0], &[0.25]).expect("pd"),
+        ];
+        let offsets = [0.3f64.ln(), 0.7f64.ln()];
+        let (mut resp, mut log_norm) = (vec![0.0; 6], vec![0.0; 3]);
+        let (total, r_ln_r) = e_step(&data, &comps, &offsets, &mut resp, &mut log_norm);
+        let mut s = [0.0];
+        let mut expected_total = 0.0;
+        let mut expected_r_ln_r = 0.0;
+        for (i, x) in rows.iter().enumerate() {
+            let p: Vec<f64> = (0..2)
+                .map(|k| offsets[k] + comps[k].log_pdf(x, &mut s))
+                .collect();
+            let m = p[0].max(p[1]);
+            let norm = m + ((p[0] - m).exp() + (p[1] - m).exp()).ln();
+            assert!((log_norm[i] - norm).abs() < 1e-9 * norm.abs().max(1.0));
+            assert!((resp[2 * i] + resp[2 * i + 1] - 1.0).abs() < 1e-12);
+            expected_total += norm;
+            for lp in &p {
+                let r = (lp - norm).exp();
+                if r > 0.0 {
+                    expected_r_ln_r += r * (lp - norm);
+                }
+            }
+        }
+        // The far point (400 σ out) stays finite and goes wholly to the wider component.
+        assert!(total.is_finite() && resp[4] > 0.999_999);
+        assert!((total - expected_total).abs() < 1e-9 * expected_total.abs());
+        assert!((r_ln_r - expected_r_ln_r).abs() < 1e-9);
     }
 
     #[test]
