@@ -1,0 +1,329 @@
+//! The one service core that gRPC and HTTP share: sessions, the model registry behind a
+//! swappable `Arc`, and the calls into the pipeline. Handlers in `grpc.rs` and `http.rs`
+//! only convert and call methods here.
+//!
+//! Every CPU-heavy step (fusion, planning, retraining) runs in `spawn_blocking`, so a slow
+//! plan occupies one blocking thread and never an async worker: other sessions keep being
+//! served while it runs.
+
+use super::config::ServiceConfig;
+use super::errors::ServiceError;
+use super::proto::v1 as pb;
+use super::session::{Outcome, Session};
+use super::sessions::{lock, SessionTable};
+use super::{convert, metrics};
+use metrics_exporter_prometheus::PrometheusHandle;
+use std::collections::{BTreeMap, VecDeque};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::{Arc, Mutex};
+use std::time::{Duration, Instant};
+
+/// The grid type a session fuses into (kg/fusion's `PsdfGrid` once merged).
+pub type Grid = ();
+
+/// Success counts of one model, for the dashboard.
+#[derive(Debug, Clone, Default)]
+pub struct OutcomeCounts {
+    /// Outcomes reported.
+    pub reported: u64,
+    /// Of which the object was held.
+    pub held: u64,
+    /// Of which the task was met.
+    pub task_met: u64,
+}
+
+/// A plan shown on the dashboard.
+#[derive(Debug, Clone)]
+pub struct RecentPlan {
+    /// Plan id.
+    pub plan_id: String,
+    /// Object class.
+    pub object_class: String,
+    /// Task.
+    pub task: String,
+    /// Model used.
+    pub model_id: String,
+    /// Its version.
+    pub model_version: u64,
+    /// Grasps returned.
+    pub grasps: usize,
+    /// Best score, if any grasp.
+    pub best_score: Option<f64>,
+    /// Wall time of the whole plan call, milliseconds.
+    pub latency_ms: f64,
+    /// The heatmap of the task scores with the best grasp, PNG bytes.
+    pub heatmap_png: Option<Vec<u8>>,
+}
+
+/// The shared state of a running server.
+pub struct App {
+    /// Configuration it was started with.
+    pub config: ServiceConfig,
+    /// Open sessions.
+    pub sessions: SessionTable<Session<Grid>>,
+    /// Prometheus handle (renders `/metrics`).
+    pub metrics: PrometheusHandle,
+    ready: AtomicBool,
+    started: Instant,
+    recent_plans: Mutex<VecDeque<RecentPlan>>,
+    outcomes: Mutex<BTreeMap<String, OutcomeCounts>>,
+}
+
+impl App {
+    /// Builds the state: installs metrics and loads the models from `config.models_dir`.
+    pub fn new(config: ServiceConfig) -> Result<Arc<App>, ServiceError> {
+        config
+            .validate()
+            .map_err(|e| ServiceError::InvalidArgument(e.to_string()))?;
+        let metrics = metrics::handle().map_err(ServiceError::Internal)?;
+        let sessions = SessionTable::new(
+            config.sessions.max_sessions,
+            Duration::from_secs_f64(config.sessions.idle_ttl_s),
+        );
+        let app = App {
+            config,
+            sessions,
+            metrics,
+            ready: AtomicBool::new(false),
+            started: Instant::now(),
+            recent_plans: Mutex::new(VecDeque::new()),
+            outcomes: Mutex::new(BTreeMap::new()),
+        };
+        Ok(Arc::new(app))
+    }
+
+    /// True once the models are loaded and the server can plan.
+    pub fn is_ready(&self) -> bool {
+        self.ready.load(Ordering::Acquire)
+    }
+
+    /// Time since start.
+    pub fn uptime(&self) -> Duration {
+        self.started.elapsed()
+    }
+
+    /// The limits a new session gets.
+    pub fn limits(&self) -> pb::SessionLimits {
+        let s = &self.config.sessions;
+        pb::SessionLimits {
+            max_frames: s.max_frames_per_session,
+            max_frame_pixels: s.max_frame_pixels,
+            max_memory_bytes: s.max_session_memory_bytes,
+            idle_ttl_s: s.idle_ttl_s,
+        }
+    }
+
+    /// Opens a session.
+    pub fn open_session(&self, req: &pb::OpenSessionRequest) -> Result<String, ServiceError> {
+        let table = convert::plane_from_pb(req.table.as_ref())?;
+        let world_from_base = match &req.world_from_base {
+            Some(pose) => convert::pose_from_pb(Some(pose), "world_from_base")?,
+            None => default_world_from_base(),
+        };
+        if !(req.voxel_size_m == 0.0 || (req.voxel_size_m.is_finite() && req.voxel_size_m > 0.0)) {
+            return Err(ServiceError::InvalidArgument(format!(
+                "voxel_size_m must be positive (or 0 for the default), got {}",
+                req.voxel_size_m
+            )));
+        }
+        let _ = (table, world_from_base);
+        Err(ServiceError::Unavailable(
+            "sessions need the pSDF fusion of kg/fusion, which is not merged into this build"
+                .into(),
+        ))
+    }
+
+    /// Records an outcome reported by the robot.
+    pub fn report_outcome(&self, req: &pb::ReportOutcomeRequest) -> Result<u32, ServiceError> {
+        if req.note.len() > 1024 {
+            return Err(ServiceError::InvalidArgument(
+                "note is longer than 1 KiB".into(),
+            ));
+        }
+        let session = self.sessions.get(&req.session_id)?;
+        let mut session = lock(&session);
+        let plan = session.plan(&req.plan_id).cloned().ok_or_else(|| {
+            ServiceError::NotFound(format!(
+                "plan {:?} was not produced by this session",
+                req.plan_id
+            ))
+        })?;
+        if req.grasp_rank == 0 || req.grasp_rank as usize > plan.grasps {
+            return Err(ServiceError::InvalidArgument(format!(
+                "grasp_rank {} is not in 1..={} for plan {:?}",
+                req.grasp_rank, plan.grasps, plan.plan_id
+            )));
+        }
+        session.outcomes.push(Outcome {
+            plan_id: plan.plan_id.clone(),
+            grasp_rank: req.grasp_rank,
+            held: req.held,
+            task_met: req.task_met,
+            note: req.note.clone(),
+        });
+        let model = format!("{}@{}", plan.model_id, plan.model_version);
+        metrics::outcome(&model, req.held, req.task_met);
+        let mut outcomes = lock(&self.outcomes);
+        let counts = outcomes.entry(model).or_default();
+        counts.reported += 1;
+        counts.held += u64::from(req.held);
+        counts.task_met += u64::from(req.task_met);
+        Ok(session.outcomes.len() as u32)
+    }
+
+    /// Closes a session and frees it.
+    pub fn close_session(
+        &self,
+        session_id: &str,
+    ) -> Result<pb::CloseSessionResponse, ServiceError> {
+        let session = self.sessions.remove(session_id)?;
+        metrics::sessions_open(self.sessions.len());
+        let session = lock(&session);
+        Ok(pb::CloseSessionResponse {
+            frames_fused: session.frames_fused,
+            plans: session.plans.len() as u32,
+            outcomes: session.outcomes.len() as u32,
+        })
+    }
+
+    /// Removes idle sessions (called by the sweeper).
+    pub fn sweep(&self) {
+        let expired = self.sessions.sweep();
+        if expired > 0 {
+            tracing::info!(expired, "closed idle sessions");
+            metrics::sessions_expired(expired);
+        }
+        metrics::sessions_open(self.sessions.len());
+    }
+
+    /// Recent plans, newest first.
+    pub fn recent_plans(&self) -> Vec<RecentPlan> {
+        lock(&self.recent_plans).iter().rev().cloned().collect()
+    }
+
+    /// Outcome counts per `model@version`.
+    pub fn outcome_counts(&self) -> BTreeMap<String, OutcomeCounts> {
+        lock(&self.outcomes).clone()
+    }
+
+    /// Remembers a plan for the dashboard, keeping the configured number.
+    pub fn remember_plan(&self, plan: RecentPlan) {
+        let mut recent = lock(&self.recent_plans);
+        recent.push_back(plan);
+        while recent.len() > self.config.recent_plans {
+            recent.pop_front();
+        }
+    }
+}
+
+/// What fusing one frame did, and the session's totals after it.
+#[derive(Debug, Clone, Copy, Default)]
+pub struct FuseStats {
+    /// Frames fused in the session so far.
+    pub frames_total: u32,
+    /// Pixels of this frame that went into the grid.
+    pub pixels_used: u64,
+    /// Pixels dropped (invalid depth, outside the mask or the depth range).
+    pub pixels_dropped: u64,
+    /// Voxel blocks this frame allocated.
+    pub blocks_allocated: u64,
+    /// Blocks in the grid.
+    pub block_count: u64,
+    /// Memory of the session (grid and observations).
+    pub memory_bytes: u64,
+}
+
+impl App {
+    /// Decodes, validates and fuses one frame into a session, off the async workers.
+    pub async fn fuse_frame(
+        self: &Arc<Self>,
+        session_id: &str,
+        frame: pb::Frame,
+    ) -> Result<FuseStats, ServiceError> {
+        let session = self.sessions.get(session_id)?;
+        convert::check_frame_size(&frame, self.config.sessions.max_frame_pixels)?;
+        let app = self.clone();
+        tokio::task::spawn_blocking(move || app.fuse_blocking(&session, &frame))
+            .await
+            .map_err(ServiceError::from_join)?
+    }
+
+    fn fuse_blocking(
+        &self,
+        session: &Mutex<Session<Grid>>,
+        frame: &pb::Frame,
+    ) -> Result<FuseStats, ServiceError> {
+        let limits = &self.config.sessions;
+        let (frame, keypoints_3d) = convert::frame_from_pb(frame)?;
+        let session = lock(session);
+        if session.frames_fused >= limits.max_frames_per_session {
+            return Err(ServiceError::ResourceExhausted(format!(
+                "the session already holds its maximum of {} frames; plan, or open a new session",
+                limits.max_frames_per_session
+            )));
+        }
+        let _ = (frame, keypoints_3d);
+        Err(ServiceError::Unavailable(
+            "fusion needs kg/fusion's PsdfGrid, which is not merged into this build".into(),
+        ))
+    }
+
+    /// Plans grasps for a task on a session's fused frames, off the async workers.
+    pub async fn plan(
+        self: &Arc<Self>,
+        req: pb::PlanGraspRequest,
+    ) -> Result<pb::PlanGraspResponse, ServiceError> {
+        let _session = self.sessions.get(&req.session_id)?;
+        Err(ServiceError::Unavailable(
+            "planning needs kg/planner's pipeline::plan, which is not merged into this build"
+                .into(),
+        ))
+    }
+
+    /// Every (class, task) the server can plan for.
+    pub fn list_models(&self) -> Result<Vec<pb::ModelInfo>, ServiceError> {
+        Err(no_registry())
+    }
+
+    /// `GET /v1/models`.
+    pub fn models_json(&self) -> Result<serde_json::Value, ServiceError> {
+        Err(no_registry())
+    }
+
+    /// `GET /v1/models/{class}/{task}`.
+    pub fn model_json(&self, _class: &str, _task: &str) -> Result<serde_json::Value, ServiceError> {
+        Err(no_registry())
+    }
+
+    /// `POST /v1/exemplars`: validate, store, retrain, swap; returns the new model version.
+    pub async fn add_exemplar(
+        self: &Arc<Self>,
+        _exemplar: serde_json::Value,
+    ) -> Result<serde_json::Value, ServiceError> {
+        Err(no_registry())
+    }
+
+    /// `GET /v1/exemplars/{id}`.
+    pub fn exemplar_json(&self, _id: &str) -> Result<serde_json::Value, ServiceError> {
+        Err(no_registry())
+    }
+
+    /// `DELETE /v1/exemplars/{id}`: remove, retrain, swap.
+    pub async fn delete_exemplar(
+        self: &Arc<Self>,
+        _id: &str,
+    ) -> Result<serde_json::Value, ServiceError> {
+        Err(no_registry())
+    }
+}
+
+fn no_registry() -> ServiceError {
+    ServiceError::Unavailable(
+        "models need kg/task's registry, which is not merged into this build".into(),
+    )
+}
+
+/// The default robot base of the team's world conventions: 0.45 m behind the object.
+pub fn default_world_from_base() -> crate::geometry::Isometry3 {
+    crate::geometry::Isometry3::translation(-0.45, 0.0, 0.0)
+}

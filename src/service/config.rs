@@ -1,0 +1,203 @@
+//! Service configuration: defaults that serve the shipped `models/`, overridden by a TOML
+//! file, then by `KEYGRASP_*` environment variables and flags (both handled by `keygrasp
+//! serve`, flags winning).
+
+use serde::Deserialize;
+use std::net::SocketAddr;
+use std::path::{Path, PathBuf};
+
+/// Why the configuration could not be loaded.
+#[derive(Debug, thiserror::Error)]
+pub enum ConfigError {
+    /// The file could not be read.
+    #[error("cannot read config file {path}: {source}")]
+    Read {
+        /// The file.
+        path: PathBuf,
+        /// The I/O error.
+        source: std::io::Error,
+    },
+    /// The file is not valid TOML for this schema.
+    #[error("config file {path} is invalid: {source}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What toml said.
+        source: Box<toml::de::Error>,
+    },
+    /// A value is out of range.
+    #[error("invalid configuration: {0}")]
+    Invalid(String),
+}
+
+/// How logs are written.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default, clap::ValueEnum)]
+#[serde(rename_all = "lowercase")]
+pub enum LogFormat {
+    /// Human-readable lines.
+    #[default]
+    Text,
+    /// One JSON object per line, for log collectors.
+    Json,
+}
+
+/// Limits on what clients may hold in the server.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct SessionLimitsConfig {
+    /// Open sessions at once; one more gets RESOURCE_EXHAUSTED.
+    pub max_sessions: usize,
+    /// Frames fused per session.
+    pub max_frames_per_session: u32,
+    /// Pixels of one frame (width × height).
+    pub max_frame_pixels: u64,
+    /// Memory of one session's pSDF grid and keypoint observations.
+    pub max_session_memory_bytes: u64,
+    /// Memory of all sessions together.
+    pub max_total_memory_bytes: u64,
+    /// A session with no request for this long is closed.
+    pub idle_ttl_s: f64,
+    /// How often the sweeper looks for idle sessions.
+    pub sweep_interval_s: f64,
+}
+
+impl Default for SessionLimitsConfig {
+    fn default() -> Self {
+        SessionLimitsConfig {
+            max_sessions: 64,
+            max_frames_per_session: 32,
+            // A 1280×720 D415 frame, with room for 1920×1080 colour-aligned depth.
+            max_frame_pixels: 1920 * 1080,
+            max_session_memory_bytes: 256 << 20,
+            max_total_memory_bytes: 2 << 30,
+            idle_ttl_s: 300.0,
+            sweep_interval_s: 5.0,
+        }
+    }
+}
+
+/// The whole service configuration.
+#[derive(Debug, Clone, Deserialize)]
+#[serde(default, deny_unknown_fields)]
+pub struct ServiceConfig {
+    /// gRPC listen address.
+    pub grpc_addr: SocketAddr,
+    /// HTTP (REST, metrics, dashboard) listen address.
+    pub http_addr: SocketAddr,
+    /// The model store: class definitions, exemplars, task models, robot, grippers.
+    pub models_dir: PathBuf,
+    /// Bearer token of the admin endpoints; with none, they are refused.
+    pub admin_token: Option<String>,
+    /// Log format.
+    pub log_format: LogFormat,
+    /// Session limits.
+    pub sessions: SessionLimitsConfig,
+    /// Largest HTTP request body; larger gets 413.
+    pub max_http_body_bytes: usize,
+    /// Largest gRPC message (one frame); larger gets RESOURCE_EXHAUSTED from tonic.
+    pub max_grpc_message_bytes: usize,
+    /// Gripper used when a session names none (a file under `models/grippers/`).
+    pub default_gripper: String,
+    /// Grasps returned when a request asks for 0.
+    pub default_max_grasps: u32,
+    /// How many recent plans the dashboard keeps (with their heatmaps).
+    pub recent_plans: usize,
+}
+
+impl Default for ServiceConfig {
+    fn default() -> Self {
+        ServiceConfig {
+            grpc_addr: SocketAddr::from(([0, 0, 0, 0], 50051)),
+            http_addr: SocketAddr::from(([0, 0, 0, 0], 8080)),
+            models_dir: PathBuf::from("models"),
+            admin_token: None,
+            log_format: LogFormat::Text,
+            sessions: SessionLimitsConfig::default(),
+            max_http_body_bytes: 4 << 20,
+            // A float-depth 1920×1080 frame with colour and mask is about 16 MiB.
+            max_grpc_message_bytes: 32 << 20,
+            default_gripper: "panda_hand".into(),
+            default_max_grasps: 5,
+            recent_plans: 20,
+        }
+    }
+}
+
+impl ServiceConfig {
+    /// Defaults, overridden by the TOML file if one is given.
+    pub fn load(path: Option<&Path>) -> Result<Self, ConfigError> {
+        let config = match path {
+            None => ServiceConfig::default(),
+            Some(path) => {
+                let text = std::fs::read_to_string(path).map_err(|source| ConfigError::Read {
+                    path: path.to_owned(),
+                    source,
+                })?;
+                Self::from_toml(&text).map_err(|source| ConfigError::Parse {
+                    path: path.to_owned(),
+                    source: Box::new(source),
+                })?
+            }
+        };
+        config.validate()?;
+        Ok(config)
+    }
+
+    /// Parses TOML text (missing keys keep their defaults).
+    pub fn from_toml(text: &str) -> Result<Self, toml::de::Error> {
+        toml::from_str(text)
+    }
+
+    /// Rejects limits that would make the server useless or unsafe.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let s = &self.sessions;
+        let bad = |what: &str| Err(ConfigError::Invalid(what.to_string()));
+        if s.max_sessions == 0 || s.max_frames_per_session == 0 || s.max_frame_pixels == 0 {
+            return bad("sessions.max_sessions, max_frames_per_session and max_frame_pixels must be positive");
+        }
+        if !(s.idle_ttl_s.is_finite() && s.idle_ttl_s > 0.0) {
+            return bad("sessions.idle_ttl_s must be positive");
+        }
+        if !(s.sweep_interval_s.is_finite() && s.sweep_interval_s > 0.0) {
+            return bad("sessions.sweep_interval_s must be positive");
+        }
+        if self.max_http_body_bytes == 0 || self.max_grpc_message_bytes == 0 {
+            return bad("max_http_body_bytes and max_grpc_message_bytes must be positive");
+        }
+        if self.admin_token.as_deref().is_some_and(|t| t.len() < 16) {
+            return bad("admin_token must be at least 16 characters");
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn toml_overrides_only_what_it_names() {
+        let config = ServiceConfig::from_toml(
+            "grpc_addr = \"127.0.0.1:9000\"\n[sessions]\nmax_sessions = 3\n",
+        )
+        .unwrap();
+        assert_eq!(config.grpc_addr.port(), 9000);
+        assert_eq!(config.sessions.max_sessions, 3);
+        assert_eq!(config.sessions.max_frames_per_session, 32);
+        assert_eq!(config.http_addr.port(), 8080);
+        assert!(ServiceConfig::from_toml("no_such_key = 1").is_err());
+    }
+
+    #[test]
+    fn rejects_short_tokens_and_zero_limits() {
+        let mut config = ServiceConfig {
+            admin_token: Some("short".into()),
+            ..ServiceConfig::default()
+        };
+        assert!(config.validate().is_err());
+        config.admin_token = Some("a-long-enough-admin-token".into());
+        assert!(config.validate().is_ok());
+        config.sessions.max_sessions = 0;
+        assert!(config.validate().is_err());
+    }
+}

@@ -1,0 +1,359 @@
+//! Wire ↔ core conversions. Decoding validates everything a client controls (buffer sizes,
+//! intrinsics, poses, keypoints, limits) before any core code sees it, so the core gets
+//! only well-formed values and a bad frame becomes INVALID_ARGUMENT, never a panic.
+
+use super::errors::ServiceError;
+use super::proto::v1 as pb;
+use crate::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
+use crate::geometry::{pose_from_parts, pose_to_parts, Isometry3, Plane, Point3, Vector3};
+use std::collections::BTreeMap;
+
+/// Longest keypoint name accepted (class definitions use short snake_case names).
+const MAX_KEYPOINT_NAME_LEN: usize = 64;
+
+fn invalid(message: impl Into<String>) -> ServiceError {
+    ServiceError::InvalidArgument(message.into())
+}
+
+/// A vector whose components must all be finite.
+pub fn vector_from_pb(v: &pb::Vector3, what: &str) -> Result<Vector3, ServiceError> {
+    let out = Vector3::new(v.x, v.y, v.z);
+    if out.iter().all(|c| c.is_finite()) {
+        Ok(out)
+    } else {
+        Err(invalid(format!("{what} has a non-finite component")))
+    }
+}
+
+/// Wire vector of a core vector.
+pub fn vector_to_pb(v: &Vector3) -> pb::Vector3 {
+    pb::Vector3 {
+        x: v.x,
+        y: v.y,
+        z: v.z,
+    }
+}
+
+/// Wire vector of a core point.
+pub fn point_to_pb(p: &Point3) -> pb::Vector3 {
+    vector_to_pb(&p.coords)
+}
+
+/// A pose; missing parts, NaN and non-unit quaternions are rejected, naming `what`.
+pub fn pose_from_pb(pose: Option<&pb::Pose>, what: &str) -> Result<Isometry3, ServiceError> {
+    let pose = pose.ok_or_else(|| invalid(format!("{what} is missing")))?;
+    let t = pose
+        .translation
+        .as_ref()
+        .ok_or_else(|| invalid(format!("{what}.translation is missing")))?;
+    let q = pose
+        .rotation
+        .as_ref()
+        .ok_or_else(|| invalid(format!("{what}.rotation is missing")))?;
+    pose_from_parts([t.x, t.y, t.z], [q.x, q.y, q.z, q.w])
+        .map_err(|err| invalid(format!("{what}: {err}")))
+}
+
+/// Wire pose of a core pose.
+pub fn pose_to_pb(pose: &Isometry3) -> pb::Pose {
+    let (t, q) = pose_to_parts(pose);
+    pb::Pose {
+        translation: Some(pb::Vector3 {
+            x: t[0],
+            y: t[1],
+            z: t[2],
+        }),
+        rotation: Some(pb::Quaternion {
+            x: q[0],
+            y: q[1],
+            z: q[2],
+            w: q[3],
+        }),
+    }
+}
+
+/// A table plane; `None` on the wire means the default table z = 0.
+pub fn plane_from_pb(plane: Option<&pb::Plane>) -> Result<Plane, ServiceError> {
+    let Some(plane) = plane else {
+        return Ok(Plane::table_z0());
+    };
+    let normal = plane
+        .normal
+        .as_ref()
+        .ok_or_else(|| invalid("table.normal is missing"))?;
+    let normal = vector_from_pb(normal, "table.normal")?;
+    Plane::new(normal, plane.offset_m)
+        .ok_or_else(|| invalid("table plane needs a non-zero normal and a finite offset"))
+}
+
+/// Checks a frame's declared size against the server's limit before decoding any buffer,
+/// so an oversized frame costs nothing.
+pub fn check_frame_size(frame: &pb::Frame, max_frame_pixels: u64) -> Result<(), ServiceError> {
+    let k = frame
+        .intrinsics
+        .as_ref()
+        .ok_or_else(|| invalid("frame.intrinsics is missing"))?;
+    let pixels = k.width as u64 * k.height as u64;
+    if pixels > max_frame_pixels {
+        return Err(ServiceError::ResourceExhausted(format!(
+            "frame is {}×{} = {pixels} pixels, more than this server's limit of {max_frame_pixels}",
+            k.width, k.height
+        )));
+    }
+    Ok(())
+}
+
+/// Decodes and validates one wire frame into a core [`Frame`], plus the 3-D keypoints the
+/// client already knows (world frame).
+pub fn frame_from_pb(frame: &pb::Frame) -> Result<(Frame, BTreeMap<String, Point3>), ServiceError> {
+    let k = frame
+        .intrinsics
+        .as_ref()
+        .ok_or_else(|| invalid("frame.intrinsics is missing"))?;
+    let intrinsics = Intrinsics {
+        width: k.width,
+        height: k.height,
+        fx: k.fx,
+        fy: k.fy,
+        cx: k.cx,
+        cy: k.cy,
+    };
+    intrinsics.validate()?;
+    let (width, height) = (k.width, k.height);
+    let depth = frame
+        .depth
+        .as_ref()
+        .ok_or_else(|| invalid("frame.depth is missing"))?;
+    let depth = match &depth.encoding {
+        Some(pb::depth_image::Encoding::U16Le(bytes)) => {
+            if bytes.len() % 2 != 0 {
+                return Err(invalid(format!(
+                    "depth u16_le has {} bytes, not a whole number of u16 values",
+                    bytes.len()
+                )));
+            }
+            let raw: Vec<u16> = bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect();
+            DepthImage::from_u16(width, height, &raw, depth.depth_scale)?
+        }
+        Some(pb::depth_image::Encoding::F32LeM(bytes)) => {
+            if bytes.len() % 4 != 0 {
+                return Err(invalid(format!(
+                    "depth f32_le_m has {} bytes, not a whole number of f32 values",
+                    bytes.len()
+                )));
+            }
+            let depth_m: Vec<f32> = bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            DepthImage::from_f32_m(width, height, depth_m)?
+        }
+        None => return Err(invalid("frame.depth has neither u16_le nor f32_le_m")),
+    };
+    let mask = match &frame.mask {
+        Some(mask) => Some(Mask::new(
+            width,
+            height,
+            mask.object.iter().map(|&b| b != 0).collect(),
+        )?),
+        None => None,
+    };
+    let color = match &frame.color {
+        Some(color) => Some(ColorImage::new(width, height, color.rgb8.clone())?),
+        None => None,
+    };
+    let world_from_camera = pose_from_pb(frame.world_from_camera.as_ref(), "world_from_camera")?;
+    let mut keypoints_2d = Vec::with_capacity(frame.keypoints_2d.len());
+    for kp in &frame.keypoints_2d {
+        check_keypoint_name(&kp.name)?;
+        keypoints_2d.push(Keypoint2d {
+            name: kp.name.clone(),
+            u: kp.u,
+            v: kp.v,
+            confidence: kp.confidence,
+        });
+    }
+    let mut keypoints_3d = BTreeMap::new();
+    for kp in &frame.keypoints_3d {
+        check_keypoint_name(&kp.name)?;
+        let position = kp
+            .position
+            .as_ref()
+            .ok_or_else(|| invalid(format!("3-D keypoint {:?} has no position", kp.name)))?;
+        let position = vector_from_pb(position, &format!("3-D keypoint {:?}", kp.name))?;
+        keypoints_3d.insert(kp.name.clone(), Point3::from(position));
+    }
+    let frame = Frame {
+        intrinsics,
+        depth,
+        mask,
+        color,
+        world_from_camera,
+        keypoints_2d,
+    };
+    frame.validate()?;
+    Ok((frame, keypoints_3d))
+}
+
+fn check_keypoint_name(name: &str) -> Result<(), ServiceError> {
+    if name.is_empty() || name.len() > MAX_KEYPOINT_NAME_LEN {
+        return Err(invalid(format!(
+            "keypoint name {name:?} must have 1 to {MAX_KEYPOINT_NAME_LEN} characters"
+        )));
+    }
+    Ok(())
+}
+
+/// Encodes a core frame for the wire (used by the demo, tests and the load generator).
+/// Depth goes as 16-bit millimetres when `u16_mm` is set, as float metres otherwise.
+pub fn frame_to_pb(
+    frame: &Frame,
+    keypoints_3d: &BTreeMap<String, Point3>,
+    u16_mm: bool,
+) -> pb::Frame {
+    let k = &frame.intrinsics;
+    let depth = if u16_mm {
+        let raw = frame.depth.to_u16(0.001);
+        pb::DepthImage {
+            encoding: Some(pb::depth_image::Encoding::U16Le(
+                raw.iter().flat_map(|v| v.to_le_bytes()).collect(),
+            )),
+            depth_scale: 0.001,
+        }
+    } else {
+        pb::DepthImage {
+            encoding: Some(pb::depth_image::Encoding::F32LeM(
+                frame
+                    .depth
+                    .depth_m
+                    .iter()
+                    .flat_map(|v| v.to_le_bytes())
+                    .collect(),
+            )),
+            depth_scale: 0.0,
+        }
+    };
+    pb::Frame {
+        intrinsics: Some(pb::Intrinsics {
+            width: k.width,
+            height: k.height,
+            fx: k.fx,
+            fy: k.fy,
+            cx: k.cx,
+            cy: k.cy,
+        }),
+        depth: Some(depth),
+        mask: frame.mask.as_ref().map(|m| pb::Mask {
+            object: m.object.iter().map(|&b| u8::from(b)).collect(),
+        }),
+        color: frame.color.as_ref().map(|c| pb::ColorImage {
+            rgb8: c.rgb.clone(),
+        }),
+        world_from_camera: Some(pose_to_pb(&frame.world_from_camera)),
+        keypoints_2d: frame
+            .keypoints_2d
+            .iter()
+            .map(|kp| pb::Keypoint2d {
+                name: kp.name.clone(),
+                u: kp.u,
+                v: kp.v,
+                confidence: kp.confidence,
+            })
+            .collect(),
+        keypoints_3d: keypoints_3d
+            .iter()
+            .map(|(name, p)| pb::Keypoint3d {
+                name: name.clone(),
+                position: Some(point_to_pb(p)),
+            })
+            .collect(),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::camera::Intrinsics;
+
+    fn small_frame() -> Frame {
+        let intrinsics = Intrinsics {
+            width: 4,
+            height: 3,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 1.5,
+            cy: 1.0,
+        };
+        Frame {
+            intrinsics,
+            depth: DepthImage::from_f32_m(4, 3, vec![0.5; 12]).unwrap(),
+            mask: Some(Mask::new(4, 3, (0..12).map(|i| i % 2 == 0).collect()).unwrap()),
+            color: None,
+            world_from_camera: pose_from_parts([0.1, 0.2, 0.6], [1.0, 0.0, 0.0, 0.0]).unwrap(),
+            keypoints_2d: vec![Keypoint2d {
+                name: "top".into(),
+                u: 1.0,
+                v: 2.0,
+                confidence: 0.9,
+            }],
+        }
+    }
+
+    #[test]
+    fn round_trips_a_frame_in_both_depth_encodings() {
+        let frame = small_frame();
+        for u16_mm in [false, true] {
+            let (back, kp3) =
+                frame_from_pb(&frame_to_pb(&frame, &BTreeMap::new(), u16_mm)).unwrap();
+            assert!(kp3.is_empty());
+            assert_eq!(back.mask, frame.mask);
+            assert_eq!(back.keypoints_2d, frame.keypoints_2d);
+            assert!((back.depth.depth_m[5] - 0.5).abs() < 1e-6);
+            assert!((back.world_from_camera.translation.vector.z - 0.6).abs() < 1e-12);
+        }
+    }
+
+    #[test]
+    fn rejects_wrong_buffers_intrinsics_and_poses() {
+        let frame = small_frame();
+        let mut wire = frame_to_pb(&frame, &BTreeMap::new(), false);
+        if let Some(pb::depth_image::Encoding::F32LeM(bytes)) =
+            wire.depth.as_mut().and_then(|d| d.encoding.as_mut())
+        {
+            bytes.truncate(40);
+        }
+        let err = frame_from_pb(&wire).unwrap_err();
+        assert!(
+            matches!(err, ServiceError::InvalidArgument(ref m) if m.contains("10 values")),
+            "{err}"
+        );
+
+        let mut wire = frame_to_pb(&frame, &BTreeMap::new(), false);
+        wire.intrinsics.as_mut().unwrap().fx = -1.0;
+        assert!(matches!(
+            frame_from_pb(&wire),
+            Err(ServiceError::InvalidArgument(_))
+        ));
+
+        let mut wire = frame_to_pb(&frame, &BTreeMap::new(), false);
+        wire.world_from_camera
+            .as_mut()
+            .unwrap()
+            .translation
+            .as_mut()
+            .unwrap()
+            .y = f64::NAN;
+        let err = frame_from_pb(&wire).unwrap_err();
+        assert!(err.to_string().contains("non-finite"), "{err}");
+
+        let wire = frame_to_pb(&frame, &BTreeMap::new(), false);
+        assert!(matches!(
+            check_frame_size(&wire, 11),
+            Err(ServiceError::ResourceExhausted(_))
+        ));
+        assert!(check_frame_size(&wire, 12).is_ok());
+    }
+}

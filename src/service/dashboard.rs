@@ -1,0 +1,157 @@
+//! `GET /`: a plain server-rendered page for whoever runs the service: open sessions,
+//! models and versions, recent plans with their heatmaps and latency, and success rates per
+//! model from the outcomes robots reported. No JavaScript; it refreshes every 10 s.
+
+use super::app::App;
+use super::sessions::lock;
+use std::fmt::Write;
+
+/// Escapes text for HTML element content and attribute values.
+pub fn escape(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&#39;"),
+            _ => out.push(c),
+        }
+    }
+    out
+}
+
+const STYLE: &str = "body{font-family:system-ui,sans-serif;margin:2em;color:#222;background:#fafafa}\
+table{border-collapse:collapse;margin-bottom:1.5em}td,th{border:1px solid #ccc;padding:4px 10px;text-align:left}\
+th{background:#eee}h1{margin-bottom:0}.muted{color:#777}.plans{display:flex;flex-wrap:wrap;gap:1em}\
+.plan{background:#fff;border:1px solid #ccc;padding:.5em}.plan img{width:320px;display:block}";
+
+/// The page.
+pub fn render(app: &App) -> String {
+    let mut html = String::new();
+    let _ = write!(
+        html,
+        "<!doctype html><html><head><meta charset=\"utf-8\"><meta http-equiv=\"refresh\" content=\"10\">\
+         <title>keygrasp</title><style>{STYLE}</style></head><body><h1>keygrasp</h1>\
+         <p class=\"muted\">version {} · up {:.0} s · {} · <a href=\"/metrics\">metrics</a> · <a href=\"/openapi.json\">API</a></p>",
+        env!("CARGO_PKG_VERSION"),
+        app.uptime().as_secs_f64(),
+        if app.is_ready() { "ready" } else { "not ready" },
+    );
+
+    let sessions = app.sessions.snapshot();
+    let _ = write!(html, "<h2>Sessions ({})</h2>", sessions.len());
+    if sessions.is_empty() {
+        html.push_str("<p class=\"muted\">No open session.</p>");
+    } else {
+        html.push_str("<table><tr><th>id</th><th>class</th><th>frames</th><th>plans</th><th>outcomes</th><th>idle (s)</th></tr>");
+        for (id, session, idle) in sessions {
+            let s = lock(&session);
+            let _ = write!(
+                html,
+                "<tr><td><code>{}…</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
+                escape(&id[..8.min(id.len())]),
+                escape(&s.object_class),
+                s.frames_fused,
+                s.plans.len(),
+                s.outcomes.len(),
+                idle.as_secs_f64()
+            );
+        }
+        html.push_str("</table>");
+    }
+
+    html.push_str("<h2>Models</h2>");
+    match app.list_models() {
+        Ok(models) => {
+            html.push_str("<table><tr><th>class</th><th>task</th><th>model</th><th>version</th><th>exemplars</th></tr>");
+            for m in models {
+                let _ = write!(
+                    html,
+                    "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
+                    escape(&m.object_class),
+                    escape(&m.task),
+                    escape(&m.model_id),
+                    m.version,
+                    m.exemplar_count
+                );
+            }
+            html.push_str("</table>");
+        }
+        Err(err) => {
+            let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
+        }
+    }
+
+    html.push_str("<h2>Success rates (reported outcomes)</h2>");
+    let outcomes = app.outcome_counts();
+    if outcomes.is_empty() {
+        html.push_str("<p class=\"muted\">No outcome reported yet.</p>");
+    } else {
+        html.push_str(
+            "<table><tr><th>model@version</th><th>reported</th><th>held</th><th>task met</th></tr>",
+        );
+        for (model, c) in outcomes {
+            let pct = |n: u64| 100.0 * n as f64 / c.reported.max(1) as f64;
+            let _ = write!(
+                html,
+                "<tr><td>{}</td><td>{}</td><td>{} ({:.0} %)</td><td>{} ({:.0} %)</td></tr>",
+                escape(&model),
+                c.reported,
+                c.held,
+                pct(c.held),
+                c.task_met,
+                pct(c.task_met)
+            );
+        }
+        html.push_str("</table>");
+    }
+
+    let plans = app.recent_plans();
+    let _ = write!(html, "<h2>Recent plans ({})</h2>", plans.len());
+    if plans.is_empty() {
+        html.push_str("<p class=\"muted\">No plan yet.</p>");
+    } else {
+        html.push_str("<div class=\"plans\">");
+        for p in plans {
+            let _ = write!(
+                html,
+                "<div class=\"plan\"><b>{} / {}</b><br>model {} v{} · {} grasps · best {} · {:.0} ms",
+                escape(&p.object_class),
+                escape(&p.task),
+                escape(&p.model_id),
+                p.model_version,
+                p.grasps,
+                p.best_score
+                    .map(|s| format!("{s:.3}"))
+                    .unwrap_or_else(|| "–".into()),
+                p.latency_ms
+            );
+            if p.heatmap_png.is_some() {
+                let _ = write!(
+                    html,
+                    "<img src=\"/plans/{}/heatmap.png\" alt=\"task heatmap\">",
+                    escape(&p.plan_id)
+                );
+            }
+            html.push_str("</div>");
+        }
+        html.push_str("</div>");
+    }
+    html.push_str("</body></html>");
+    html
+}
+
+#[cfg(test)]
+mod tests {
+    use super::escape;
+
+    #[test]
+    fn escapes_markup() {
+        assert_eq!(
+            escape("<a href=\"x\">&'"),
+            "&lt;a href=&quot;x&quot;&gt;&amp;&#39;"
+        );
+    }
+}

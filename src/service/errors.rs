@@ -1,0 +1,148 @@
+//! Every error the service can return, and the one place where core errors become gRPC
+//! status codes and HTTP status codes.
+//!
+//! Handlers never pick a status themselves: they return [`ServiceError`], whose `From`
+//! impls below decide the class of each core error (the client's fault → INVALID_ARGUMENT
+//! / 400, missing thing → NOT_FOUND / 404, a limit → RESOURCE_EXHAUSTED / 429, ours →
+//! INTERNAL / 500), and whose two conversions at the bottom turn the class into a status.
+
+use crate::camera::CameraError;
+use crate::geometry::PoseError;
+use axum::http::StatusCode;
+use axum::response::{IntoResponse, Response};
+
+/// A failed request: its class (which decides the status) and a message for the client.
+#[derive(Debug, thiserror::Error, Clone, PartialEq)]
+pub enum ServiceError {
+    /// Unknown or expired session, unknown task, model or exemplar.
+    #[error("{0}")]
+    NotFound(String),
+    /// The request is malformed: bad buffer, intrinsics, pose, class, weights.
+    #[error("{0}")]
+    InvalidArgument(String),
+    /// The request is well formed but the state does not allow it (no frames fused yet).
+    #[error("{0}")]
+    FailedPrecondition(String),
+    /// A limit: too many sessions, frames, or too much memory.
+    #[error("{0}")]
+    ResourceExhausted(String),
+    /// An admin call without a token.
+    #[error("{0}")]
+    Unauthenticated(String),
+    /// An admin call with a wrong token, or when the server has none configured.
+    #[error("{0}")]
+    PermissionDenied(String),
+    /// The client's deadline passed before the answer was ready.
+    #[error("{0}")]
+    DeadlineExceeded(String),
+    /// The server cannot answer yet (models not loaded) or is shutting down.
+    #[error("{0}")]
+    Unavailable(String),
+    /// An HTTP body larger than the configured limit.
+    #[error("{0}")]
+    PayloadTooLarge(String),
+    /// Our fault: a bug, a failed disk write, a worker that panicked.
+    #[error("{0}")]
+    Internal(String),
+}
+
+impl ServiceError {
+    /// The gRPC code of this error.
+    pub fn grpc_code(&self) -> tonic::Code {
+        use tonic::Code;
+        match self {
+            ServiceError::NotFound(_) => Code::NotFound,
+            ServiceError::InvalidArgument(_) => Code::InvalidArgument,
+            ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
+            ServiceError::ResourceExhausted(_) => Code::ResourceExhausted,
+            ServiceError::Unauthenticated(_) => Code::Unauthenticated,
+            ServiceError::PermissionDenied(_) => Code::PermissionDenied,
+            ServiceError::DeadlineExceeded(_) => Code::DeadlineExceeded,
+            ServiceError::Unavailable(_) => Code::Unavailable,
+            ServiceError::PayloadTooLarge(_) => Code::ResourceExhausted,
+            ServiceError::Internal(_) => Code::Internal,
+        }
+    }
+
+    /// The HTTP status of this error.
+    pub fn http_status(&self) -> StatusCode {
+        match self {
+            ServiceError::NotFound(_) => StatusCode::NOT_FOUND,
+            ServiceError::InvalidArgument(_) => StatusCode::BAD_REQUEST,
+            ServiceError::FailedPrecondition(_) => StatusCode::CONFLICT,
+            ServiceError::ResourceExhausted(_) => StatusCode::TOO_MANY_REQUESTS,
+            ServiceError::Unauthenticated(_) => StatusCode::UNAUTHORIZED,
+            ServiceError::PermissionDenied(_) => StatusCode::FORBIDDEN,
+            ServiceError::DeadlineExceeded(_) => StatusCode::GATEWAY_TIMEOUT,
+            ServiceError::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
+            ServiceError::PayloadTooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            ServiceError::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
+
+    /// A short machine-readable name of the class (the `error` field of HTTP bodies).
+    pub fn kind(&self) -> &'static str {
+        match self {
+            ServiceError::NotFound(_) => "not_found",
+            ServiceError::InvalidArgument(_) => "invalid_argument",
+            ServiceError::FailedPrecondition(_) => "failed_precondition",
+            ServiceError::ResourceExhausted(_) => "resource_exhausted",
+            ServiceError::Unauthenticated(_) => "unauthenticated",
+            ServiceError::PermissionDenied(_) => "permission_denied",
+            ServiceError::DeadlineExceeded(_) => "deadline_exceeded",
+            ServiceError::Unavailable(_) => "unavailable",
+            ServiceError::PayloadTooLarge(_) => "payload_too_large",
+            ServiceError::Internal(_) => "internal",
+        }
+    }
+
+    /// A blocking worker failed to return (it panicked or was cancelled at shutdown).
+    pub fn from_join(err: tokio::task::JoinError) -> Self {
+        ServiceError::Internal(format!("worker failed: {err}"))
+    }
+}
+
+impl From<ServiceError> for tonic::Status {
+    fn from(err: ServiceError) -> Self {
+        tonic::Status::new(err.grpc_code(), err.to_string())
+    }
+}
+
+impl IntoResponse for ServiceError {
+    fn into_response(self) -> Response {
+        let body = serde_json::json!({ "error": self.kind(), "message": self.to_string() });
+        (self.http_status(), axum::Json(body)).into_response()
+    }
+}
+
+impl From<CameraError> for ServiceError {
+    fn from(err: CameraError) -> Self {
+        // Every camera error is a malformed frame sent by the client.
+        ServiceError::InvalidArgument(err.to_string())
+    }
+}
+
+impl From<PoseError> for ServiceError {
+    fn from(err: PoseError) -> Self {
+        ServiceError::InvalidArgument(err.to_string())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn classes_map_to_the_documented_statuses() {
+        let nan: ServiceError = PoseError::NotFinite.into();
+        assert_eq!(nan.grpc_code(), tonic::Code::InvalidArgument);
+        assert_eq!(nan.http_status(), StatusCode::BAD_REQUEST);
+        let gone = ServiceError::NotFound("session abc".into());
+        assert_eq!(tonic::Status::from(gone).code(), tonic::Code::NotFound);
+        let big = ServiceError::PayloadTooLarge("body".into());
+        assert_eq!(big.http_status().as_u16(), 413);
+        let full = ServiceError::ResourceExhausted("sessions".into());
+        assert_eq!(full.grpc_code(), tonic::Code::ResourceExhausted);
+        assert_eq!(full.http_status().as_u16(), 429);
+    }
+}

@@ -1,0 +1,104 @@
+//! What one session holds between calls: the object's class, the scene (table, robot base,
+//! gripper), the fused pSDF grid and the keypoint observations of every frame, the plans it
+//! produced and the outcomes the robot reported.
+//!
+//! Depth buffers are dropped as soon as a frame is fused (the grid holds what they said), so a
+//! session's memory is the grid plus a few hundred bytes per frame.
+
+use crate::camera::{Intrinsics, Keypoint2d};
+use crate::geometry::{Isometry3, Plane, Point3};
+use std::collections::BTreeMap;
+
+/// The 2-D keypoint observations of one frame, kept for triangulation after its depth is
+/// fused and dropped.
+#[derive(Debug, Clone)]
+pub struct KeypointView {
+    /// The frame's intrinsics.
+    pub intrinsics: Intrinsics,
+    /// The frame's camera pose.
+    pub world_from_camera: Isometry3,
+    /// What the detector saw.
+    pub keypoints_2d: Vec<Keypoint2d>,
+}
+
+impl KeypointView {
+    /// Bytes this view holds (for the memory limit).
+    pub fn memory_bytes(&self) -> usize {
+        std::mem::size_of::<Self>()
+            + self
+                .keypoints_2d
+                .iter()
+                .map(|k| std::mem::size_of::<Keypoint2d>() + k.name.len())
+                .sum::<usize>()
+    }
+}
+
+/// A plan the session produced (kept so outcomes can name it).
+#[derive(Debug, Clone)]
+pub struct PlanSummary {
+    /// Id returned to the client.
+    pub plan_id: String,
+    /// Requested task.
+    pub task: String,
+    /// `"<class>/<task>"` of the model used, or `"baseline"`.
+    pub model_id: String,
+    /// Version of that model (0 for the baseline).
+    pub model_version: u64,
+    /// Number of grasps returned.
+    pub grasps: usize,
+}
+
+/// What the robot reported after executing a grasp.
+#[derive(Debug, Clone)]
+pub struct Outcome {
+    /// The plan it came from.
+    pub plan_id: String,
+    /// Rank of the grasp in that plan (1 = best).
+    pub grasp_rank: u32,
+    /// The object stayed in the hand.
+    pub held: bool,
+    /// The grasp allowed the task.
+    pub task_met: bool,
+    /// Free text.
+    pub note: String,
+}
+
+/// Everything a session holds.
+pub struct Session<G> {
+    /// Object class (validated against the class definitions at open).
+    pub object_class: String,
+    /// The support plane.
+    pub table: Plane,
+    /// The robot base in the world.
+    pub world_from_base: Isometry3,
+    /// Gripper file name under `models/grippers/`.
+    pub gripper: String,
+    /// The fused grid.
+    pub grid: G,
+    /// Frames fused so far.
+    pub frames_fused: u32,
+    /// Keypoint observations of every fused frame.
+    pub keypoint_views: Vec<KeypointView>,
+    /// 3-D keypoints the client sent (the latest value of each name wins).
+    pub given_keypoints_3d: BTreeMap<String, Point3>,
+    /// Plans produced.
+    pub plans: Vec<PlanSummary>,
+    /// Outcomes reported.
+    pub outcomes: Vec<Outcome>,
+}
+
+impl<G> Session<G> {
+    /// Bytes held besides the grid.
+    pub fn observation_bytes(&self) -> usize {
+        self.keypoint_views
+            .iter()
+            .map(KeypointView::memory_bytes)
+            .sum::<usize>()
+            + self.given_keypoints_3d.len() * 64
+    }
+
+    /// The plan with this id, if this session produced it.
+    pub fn plan(&self, plan_id: &str) -> Option<&PlanSummary> {
+        self.plans.iter().find(|p| p.plan_id == plan_id)
+    }
+}
