@@ -1,0 +1,7 @@
+apiVersion: 1
+providers:
+  - name: keygrasp
+    folder: keygrasp
+    type: file
+    options:
+      path: /var/lib/grafana/dashboards
