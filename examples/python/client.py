@@ -1,0 +1,118 @@
+#!/usr/bin/env python3
+"""Streams a keygrasp-capture/1 directory to a keygrasp server and prints the grasps.
+
+    ./setup.sh                      # once: venv + stubs
+    /tmp/kg-py-venv/bin/python client.py --capture DIR --task pour [--server localhost:50051]
+
+The capture format is the one `keygrasp render-scene` writes: capture.json with 16-bit depth
+PNGs (value x depth_scale = metres), optional 8-bit masks and colour, intrinsics, the camera
+pose world_from_camera and 2-D keypoints per frame.
+"""
+import argparse
+import json
+import os
+import sys
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), "gen"))
+
+import grpc  # noqa: E402
+import numpy as np  # noqa: E402
+from PIL import Image  # noqa: E402
+
+from keygrasp.v1 import keygrasp_pb2 as pb  # noqa: E402
+from keygrasp.v1 import keygrasp_pb2_grpc as pb_grpc  # noqa: E402
+
+
+def pose(p):
+    t, q = p["translation"], p["rotation_xyzw"]
+    return pb.Pose(
+        translation=pb.Vector3(x=t[0], y=t[1], z=t[2]),
+        rotation=pb.Quaternion(x=q[0], y=q[1], z=q[2], w=q[3]),
+    )
+
+
+def load_frames(capture_dir, doc):
+    """Yields wire frames, reading each image only when the stream asks for it."""
+    scale = float(doc.get("depth_scale", 0.001))
+    for f in doc["frames"]:
+        k = f["intrinsics"]
+        depth = np.asarray(Image.open(os.path.join(capture_dir, f["depth"])), dtype=np.uint16)
+        if depth.shape != (k["height"], k["width"]):
+            raise SystemExit(f"{f['depth']}: {depth.shape} does not match the intrinsics")
+        frame = pb.Frame(
+            intrinsics=pb.Intrinsics(**{n: k[n] for n in ("width", "height", "fx", "fy", "cx", "cy")}),
+            depth=pb.DepthImage(u16_le=depth.astype("<u2").tobytes(), depth_scale=scale),
+            world_from_camera=pose(f["world_from_camera"]),
+            keypoints_2d=[
+                pb.Keypoint2d(name=kp["name"], u=kp["u"], v=kp["v"], confidence=kp.get("confidence", 1.0))
+                for kp in f.get("keypoints_2d", [])
+            ],
+        )
+        if f.get("mask"):
+            mask = np.asarray(Image.open(os.path.join(capture_dir, f["mask"])).convert("L"))
+            frame.mask.object = (mask != 0).astype(np.uint8).tobytes()
+        if f.get("color"):
+            rgb = np.asarray(Image.open(os.path.join(capture_dir, f["color"])).convert("RGB"))
+            frame.color.rgb8 = rgb.tobytes()
+        yield frame
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--server", default="localhost:50051")
+    ap.add_argument("--capture", required=True, help="capture directory (capture.json)")
+    ap.add_argument("--task", required=True, help="e.g. handover, pour, tool_use")
+    ap.add_argument("--baseline", action="store_true", help="P1+P2 only, uniform sampling")
+    ap.add_argument("--max-grasps", type=int, default=5)
+    ap.add_argument("--timeout", type=float, default=30.0, help="PlanGrasp deadline, seconds")
+    args = ap.parse_args()
+
+    with open(os.path.join(args.capture, "capture.json")) as fh:
+        doc = json.load(fh)
+    channel = grpc.insecure_channel(
+        args.server, options=[("grpc.max_send_message_length", 64 << 20), ("grpc.max_receive_message_length", 64 << 20)]
+    )
+    stub = pb_grpc.GraspPlannerStub(channel)
+
+    open_req = pb.OpenSessionRequest(object_class=doc["object_class"])
+    if doc.get("table"):
+        n = doc["table"]["normal"]
+        open_req.table.CopyFrom(pb.Plane(normal=pb.Vector3(x=n[0], y=n[1], z=n[2]), offset_m=doc["table"].get("offset", 0.0)))
+    session = stub.OpenSession(open_req)
+    sid = session.session_id
+    print(f"session {sid} ({doc['object_class']}), limits: {session.limits.max_frames} frames")
+    try:
+        summary = stub.StreamFrames(pb.StreamFramesRequest(session_id=sid, frame=fr) for fr in load_frames(args.capture, doc))
+        print(f"fused {summary.frames_accepted} frames: {summary.pixels_used} pixels, "
+              f"{summary.block_count} blocks, {summary.memory_bytes / 1e6:.1f} MB")
+        mode = pb.PLAN_MODE_BASELINE if args.baseline else pb.PLAN_MODE_TASK_MODEL
+        plan = stub.PlanGrasp(
+            pb.PlanGraspRequest(session_id=sid, task=args.task, mode=mode, max_grasps=args.max_grasps),
+            timeout=args.timeout,
+        )
+        print(f"plan {plan.plan_id}: model {plan.model_id or 'baseline'} v{plan.model_version}, "
+              + ", ".join(f"{k} {v:.1f} ms" for k, v in sorted(plan.timings_ms.items())))
+        print("keypoints: " + ", ".join(
+            f"{k.name} ({k.position.x:+.3f}, {k.position.y:+.3f}, {k.position.z:+.3f})" for k in plan.keypoints))
+        print(f"{'rank':>4} {'total':>6} {'P1':>6} {'P2':>6} {'P3':>6} {'width mm':>8}  tcp position (m)")
+        for g in plan.grasps:
+            t = g.world_from_tcp.translation
+            print(f"{g.rank:>4} {g.score.total:6.3f} {g.score.p1:6.3f} {g.score.p2:6.3f} {g.score.p3:6.3f} "
+                  f"{g.width_m * 1000:8.1f}  ({t.x:+.3f}, {t.y:+.3f}, {t.z:+.3f})")
+        if plan.grasps:
+            out = stub.ReportOutcome(pb.ReportOutcomeRequest(session_id=sid, plan_id=plan.plan_id, grasp_rank=1,
+                                                             held=True, task_met=True, note="python client demo"))
+            print(f"reported an outcome ({out.outcomes_recorded} in this session)")
+    except grpc.RpcError as err:
+        print(f"error: {err.code().name}: {err.details()}", file=sys.stderr)
+        return 1
+    finally:
+        try:
+            stub.CloseSession(pb.CloseSessionRequest(session_id=sid))
+        except grpc.RpcError:
+            pass
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
