@@ -267,3 +267,58 @@ async fn unknown_sessions_are_not_found_everywhere() {
     assert_eq!(outcome.code(), Code::NotFound);
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn bad_open_requests_are_invalid_arguments() {
+    let server = TestServer::start(test_config(shipped_models())).await;
+    assert!(server.app.is_ready(), "the shipped models/ should load");
+    let mut client = server.client().await;
+    let unknown = client
+        .open_session(pb::OpenSessionRequest {
+            object_class: "spaceship".into(),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(unknown.code(), Code::InvalidArgument);
+    assert!(unknown.message().contains("cup"), "{}", unknown.message());
+    let flat = client
+        .open_session(pb::OpenSessionRequest {
+            object_class: "cup".into(),
+            table: Some(pb::Plane {
+                normal: Some(pb::Vector3::default()),
+                offset_m: 0.0,
+            }),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(flat.code(), Code::InvalidArgument);
+    let nan_base = client
+        .open_session(pb::OpenSessionRequest {
+            object_class: "cup".into(),
+            world_from_base: Some(pb::Pose {
+                translation: Some(pb::Vector3 {
+                    x: f64::NAN,
+                    y: 0.0,
+                    z: 0.0,
+                }),
+                rotation: Some(pb::Quaternion {
+                    x: 0.0,
+                    y: 0.0,
+                    z: 0.0,
+                    w: 1.0,
+                }),
+            }),
+            ..Default::default()
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(nan_base.code(), Code::InvalidArgument);
+    assert!(
+        nan_base.message().contains("world_from_base"),
+        "{}",
+        nan_base.message()
+    );
+    server.stop().await;
+}

@@ -8,6 +8,7 @@
 
 use super::config::ServiceConfig;
 use super::errors::ServiceError;
+use super::models::Models;
 use super::proto::v1 as pb;
 use super::session::{Outcome, Session};
 use super::sessions::{lock, SessionTable};
@@ -63,6 +64,9 @@ pub struct App {
     pub sessions: SessionTable<Session<Grid>>,
     /// Prometheus handle (renders `/metrics`).
     pub metrics: PrometheusHandle,
+    /// The model store, once loaded (`None`: not ready, see `load_error`).
+    models: Option<Models>,
+    load_error: Option<String>,
     ready: AtomicBool,
     started: Instant,
     recent_plans: Mutex<VecDeque<RecentPlan>>,
@@ -80,11 +84,23 @@ impl App {
             config.sessions.max_sessions,
             Duration::from_secs_f64(config.sessions.idle_ttl_s),
         );
+        // A store that fails to load leaves the server up but not ready: health and /readyz
+        // say so, and every planning call answers UNAVAILABLE with the reason.
+        let (models, load_error) = match Models::load(&config.models_dir) {
+            Ok(models) => (Some(models), None),
+            Err(err) => {
+                tracing::error!(models_dir = %config.models_dir.display(), error = %err, "cannot load the model store");
+                (None, Some(err.to_string()))
+            }
+        };
+        let ready = models.is_some();
         let app = App {
             config,
             sessions,
             metrics,
-            ready: AtomicBool::new(false),
+            models,
+            load_error,
+            ready: AtomicBool::new(ready),
             started: Instant::now(),
             recent_plans: Mutex::new(VecDeque::new()),
             outcomes: Mutex::new(BTreeMap::new()),
@@ -95,6 +111,16 @@ impl App {
     /// True once the models are loaded and the server can plan.
     pub fn is_ready(&self) -> bool {
         self.ready.load(Ordering::Acquire)
+    }
+
+    /// The loaded models, or UNAVAILABLE with the reason they are not.
+    pub fn models(&self) -> Result<&Models, ServiceError> {
+        self.models.as_ref().ok_or_else(|| {
+            ServiceError::Unavailable(format!(
+                "the model store is not loaded: {}",
+                self.load_error.as_deref().unwrap_or("still loading")
+            ))
+        })
     }
 
     /// Time since start.
@@ -115,6 +141,7 @@ impl App {
 
     /// Opens a session.
     pub fn open_session(&self, req: &pb::OpenSessionRequest) -> Result<String, ServiceError> {
+        self.models()?.class(&req.object_class)?;
         let table = convert::plane_from_pb(req.table.as_ref())?;
         let world_from_base = match &req.world_from_base {
             Some(pose) => convert::pose_from_pb(Some(pose), "world_from_base")?,

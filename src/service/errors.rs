@@ -8,6 +8,8 @@
 
 use crate::camera::CameraError;
 use crate::geometry::PoseError;
+use crate::keypoints::KeypointError;
+use crate::store::StoreError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
@@ -124,6 +126,32 @@ impl From<CameraError> for ServiceError {
 
 impl From<PoseError> for ServiceError {
     fn from(err: PoseError) -> Self {
+        ServiceError::InvalidArgument(err.to_string())
+    }
+}
+
+impl From<StoreError> for ServiceError {
+    fn from(err: StoreError) -> Self {
+        match &err {
+            // A name or id the client chose (exemplar id, class, gripper) breaks the rules.
+            StoreError::BadName { .. } | StoreError::BadPath { .. } => {
+                ServiceError::InvalidArgument(err.to_string())
+            }
+            StoreError::NotFound { .. } => ServiceError::NotFound(err.to_string()),
+            // The store's own files are broken or the disk failed: the operator's problem.
+            StoreError::Io { .. }
+            | StoreError::BadJson { .. }
+            | StoreError::BadField { .. }
+            | StoreError::Invalid { .. }
+            | StoreError::Serialise { .. } => ServiceError::Internal(err.to_string()),
+        }
+    }
+}
+
+impl From<KeypointError> for ServiceError {
+    fn from(err: KeypointError) -> Self {
+        // Keypoint errors reach the service only from client data (exemplar keypoints,
+        // observed keypoints); shipped class definitions are validated at load.
         ServiceError::InvalidArgument(err.to_string())
     }
 }

@@ -21,6 +21,7 @@ pub mod errors;
 pub mod grpc;
 pub mod http;
 pub mod metrics;
+pub mod models;
 pub mod openapi;
 pub mod proto;
 pub mod server;
