@@ -10,7 +10,8 @@ use super::config::ServiceConfig;
 use super::errors::ServiceError;
 use super::models::Models;
 use super::proto::v1 as pb;
-use super::session::{Outcome, Session};
+use super::session::{KeypointView, Outcome, Session};
+use crate::fusion::{FusionConfig, PsdfGrid};
 use super::sessions::{lock, SessionTable};
 use super::{convert, metrics};
 use metrics_exporter_prometheus::PrometheusHandle;
@@ -18,9 +19,6 @@ use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
-
-/// The grid type a session fuses into (kg/fusion's `PsdfGrid` once merged).
-pub type Grid = ();
 
 /// Success counts of one model, for the dashboard.
 #[derive(Debug, Clone, Default)]
@@ -61,7 +59,7 @@ pub struct App {
     /// Configuration it was started with.
     pub config: ServiceConfig,
     /// Open sessions.
-    pub sessions: SessionTable<Session<Grid>>,
+    pub sessions: SessionTable<Session>,
     /// Prometheus handle (renders `/metrics`).
     pub metrics: PrometheusHandle,
     /// The model store, once loaded (`None`: not ready, see `load_error`).
@@ -153,11 +151,33 @@ impl App {
                 req.voxel_size_m
             )));
         }
-        let _ = (table, world_from_base);
-        Err(ServiceError::Unavailable(
-            "sessions need the pSDF fusion of kg/fusion, which is not merged into this build"
-                .into(),
-        ))
+        let gripper = if req.gripper.is_empty() {
+            self.config.default_gripper.clone()
+        } else {
+            req.gripper.clone()
+        };
+        self.models()?.check_gripper(&gripper)?;
+        let mut fusion = FusionConfig::default();
+        if req.voxel_size_m > 0.0 {
+            fusion.voxel_size_m = req.voxel_size_m;
+            // Keep the default truncation of three voxels at any voxel size.
+            fusion.truncation_m = 3.0 * req.voxel_size_m;
+        }
+        let grid = PsdfGrid::new(fusion)?;
+        let id = self.sessions.insert(Session {
+            object_class: req.object_class.clone(),
+            table,
+            world_from_base,
+            gripper,
+            grid,
+            frames_fused: 0,
+            keypoint_views: Vec::new(),
+            given_keypoints_3d: BTreeMap::new(),
+            plans: Vec::new(),
+            outcomes: Vec::new(),
+        })?;
+        metrics::sessions_open(self.sessions.len());
+        Ok(id)
     }
 
     /// Records an outcome reported by the robot.
@@ -277,22 +297,67 @@ impl App {
 
     fn fuse_blocking(
         &self,
-        session: &Mutex<Session<Grid>>,
+        session: &Mutex<Session>,
         frame: &pb::Frame,
     ) -> Result<FuseStats, ServiceError> {
         let limits = &self.config.sessions;
         let (frame, keypoints_3d) = convert::frame_from_pb(frame)?;
-        let session = lock(session);
+        let mut session = lock(session);
         if session.frames_fused >= limits.max_frames_per_session {
             return Err(ServiceError::ResourceExhausted(format!(
                 "the session already holds its maximum of {} frames; plan, or open a new session",
                 limits.max_frames_per_session
             )));
         }
-        let _ = (frame, keypoints_3d);
-        Err(ServiceError::Unavailable(
-            "fusion needs kg/fusion's PsdfGrid, which is not merged into this build".into(),
-        ))
+        let held = session.memory_bytes() as u64;
+        if held >= limits.max_session_memory_bytes {
+            return Err(ServiceError::ResourceExhausted(format!(
+                "the session holds {held} bytes, its limit is {}; plan, or open a new session",
+                limits.max_session_memory_bytes
+            )));
+        }
+        let total = self.total_memory_bytes(Some(held));
+        if total >= limits.max_total_memory_bytes {
+            return Err(ServiceError::ResourceExhausted(format!(
+                "sessions hold {total} bytes in total, the server's limit is {}; retry later",
+                limits.max_total_memory_bytes
+            )));
+        }
+        let stats = tracing::info_span!("fuse", frame = session.frames_fused).in_scope(|| {
+            let start = Instant::now();
+            let stats = session.grid.integrate(&frame);
+            metrics::stage_ms("fuse", start.elapsed().as_secs_f64() * 1000.0);
+            stats
+        })?;
+        session.frames_fused += 1;
+        // The grid now holds what the depth said; keep only what triangulation needs.
+        session.keypoint_views.push(KeypointView {
+            intrinsics: frame.intrinsics,
+            world_from_camera: frame.world_from_camera,
+            keypoints_2d: frame.keypoints_2d,
+        });
+        session.given_keypoints_3d.extend(keypoints_3d);
+        metrics::frames_fused(1);
+        Ok(FuseStats {
+            frames_total: session.frames_fused,
+            pixels_used: stats.pixels_used as u64,
+            pixels_dropped: stats.pixels_dropped as u64,
+            blocks_allocated: stats.blocks_allocated as u64,
+            block_count: session.grid.block_count() as u64,
+            memory_bytes: session.memory_bytes() as u64,
+        })
+    }
+
+    /// Memory of every session; the one being fused (locked by the caller) counts as
+    /// `locked_bytes`, and sessions busy in another request are skipped rather than waited for.
+    fn total_memory_bytes(&self, locked_bytes: Option<u64>) -> u64 {
+        let mut total = locked_bytes.unwrap_or(0);
+        for (_, session, _) in self.sessions.snapshot() {
+            if let Ok(s) = session.try_lock() {
+                total += s.memory_bytes() as u64;
+            }
+        }
+        total
     }
 
     /// Plans grasps for a task on a session's fused frames, off the async workers.

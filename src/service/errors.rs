@@ -7,6 +7,7 @@
 //! INTERNAL / 500), and whose two conversions at the bottom turn the class into a status.
 
 use crate::camera::CameraError;
+use crate::fusion::FusionError;
 use crate::geometry::PoseError;
 use crate::keypoints::KeypointError;
 use crate::store::StoreError;
@@ -144,6 +145,22 @@ impl From<StoreError> for ServiceError {
             | StoreError::BadField { .. }
             | StoreError::Invalid { .. }
             | StoreError::Serialise { .. } => ServiceError::Internal(err.to_string()),
+        }
+    }
+}
+
+impl From<FusionError> for ServiceError {
+    fn from(err: FusionError) -> Self {
+        match &err {
+            // Bad voxel size from OpenSession, or a malformed frame.
+            FusionError::Config(_)
+            | FusionError::Camera(_)
+            | FusionError::BadPose
+            | FusionError::NotOrthonormal { .. } => ServiceError::InvalidArgument(err.to_string()),
+            // The request is fine but the session has not seen enough of the object yet.
+            FusionError::NoFrames | FusionError::EmptySurface(_) => {
+                ServiceError::FailedPrecondition(err.to_string())
+            }
         }
     }
 }

@@ -33,6 +33,19 @@ impl Models {
         })
     }
 
+    /// Checks a gripper file exists under `grippers/` (it is loaded when planning).
+    pub fn check_gripper(&self, name: &str) -> Result<(), ServiceError> {
+        crate::store::validate_name(name)?;
+        let rel = Path::new("grippers").join(format!("{name}.json"));
+        if self.store.exists(&rel)? {
+            Ok(())
+        } else {
+            Err(ServiceError::InvalidArgument(format!(
+                "unknown gripper {name:?}: no models/grippers/{name}.json"
+            )))
+        }
+    }
+
     /// The definition of a class; INVALID_ARGUMENT naming the known classes otherwise.
     pub fn class(&self, name: &str) -> Result<&ClassDef, ServiceError> {
         self.classes.get(name).ok_or_else(|| {

@@ -6,6 +6,7 @@
 //! session's memory is the grid plus a few hundred bytes per frame.
 
 use crate::camera::{Intrinsics, Keypoint2d};
+use crate::fusion::PsdfGrid;
 use crate::geometry::{Isometry3, Plane, Point3};
 use std::collections::BTreeMap;
 
@@ -64,7 +65,7 @@ pub struct Outcome {
 }
 
 /// Everything a session holds.
-pub struct Session<G> {
+pub struct Session {
     /// Object class (validated against the class definitions at open).
     pub object_class: String,
     /// The support plane.
@@ -74,7 +75,7 @@ pub struct Session<G> {
     /// Gripper file name under `models/grippers/`.
     pub gripper: String,
     /// The fused grid.
-    pub grid: G,
+    pub grid: PsdfGrid,
     /// Frames fused so far.
     pub frames_fused: u32,
     /// Keypoint observations of every fused frame.
@@ -87,7 +88,12 @@ pub struct Session<G> {
     pub outcomes: Vec<Outcome>,
 }
 
-impl<G> Session<G> {
+impl Session {
+    /// Bytes held: the grid and the observations.
+    pub fn memory_bytes(&self) -> usize {
+        self.grid.memory_bytes() + self.observation_bytes()
+    }
+
     /// Bytes held besides the grid.
     pub fn observation_bytes(&self) -> usize {
         self.keypoint_views
