@@ -3,7 +3,6 @@
 //! model from the outcomes robots reported. No JavaScript; it refreshes every 10 s.
 
 use super::app::App;
-use super::sessions::lock;
 use std::fmt::Write;
 
 /// Escapes text for HTML element content and attribute values.
@@ -47,11 +46,19 @@ pub fn render(app: &App) -> String {
     } else {
         html.push_str("<table><tr><th>id</th><th>class</th><th>frames</th><th>plans</th><th>outcomes</th><th>idle (s)</th></tr>");
         for (id, session, idle) in sessions {
-            let s = lock(&session);
+            let short_id = escape(&id[..8.min(id.len())]);
+            // A session busy fusing or planning is shown as such rather than waited for.
+            let Ok(s) = session.try_lock() else {
+                let _ = write!(
+                    html,
+                    "<tr><td><code>{short_id}…</code></td><td colspan=\"4\" class=\"muted\">busy</td><td>{:.1}</td></tr>",
+                    idle.as_secs_f64()
+                );
+                continue;
+            };
             let _ = write!(
                 html,
-                "<tr><td><code>{}…</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
-                escape(&id[..8.min(id.len())]),
+                "<tr><td><code>{short_id}…</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
                 escape(&s.object_class),
                 s.frames_fused,
                 s.plans.len(),

@@ -149,3 +149,76 @@ pub fn parse_prometheus(text: &str) -> Vec<(String, f64)> {
     }
     samples
 }
+
+/// Small (320×180) renders of the D415 view: fast to ray-cast and fuse, still 1.6 mm per
+/// pixel at the sim's viewing distance.
+pub fn small_render_config() -> keygrasp::sim::RenderConfig {
+    let full = keygrasp::camera::Intrinsics::d415_1280x720();
+    keygrasp::sim::RenderConfig {
+        intrinsics: keygrasp::camera::Intrinsics {
+            width: 320,
+            height: 180,
+            fx: full.fx / 4.0,
+            fy: full.fy / 4.0,
+            cx: 159.5,
+            cy: 89.5,
+        },
+        ..keygrasp::sim::RenderConfig::default()
+    }
+}
+
+/// The four frames of a synthetic scene of `class` (instance, seed), encoded for the wire
+/// as a RealSense would send them (u16 millimetres).
+pub fn wire_frames(
+    class: &str,
+    instance: u32,
+    seed: u64,
+) -> Vec<keygrasp::service::proto::v1::Frame> {
+    let spec = keygrasp::sim::SceneSpec {
+        class: class.into(),
+        instance,
+        seed,
+        yaw_rad: 0.3,
+        scale: 1.0,
+    };
+    let scene = keygrasp::sim::render_scene(&spec, &small_render_config()).expect("scene");
+    scene
+        .capture
+        .frames
+        .iter()
+        .map(|f| keygrasp::service::convert::frame_to_pb(f, &Default::default(), true))
+        .collect()
+}
+
+/// Opens a session for `class` and returns its id.
+pub async fn open(
+    client: &mut GraspPlannerClient<Channel>,
+    class: &str,
+) -> Result<String, tonic::Status> {
+    client
+        .open_session(keygrasp::service::proto::v1::OpenSessionRequest {
+            object_class: class.into(),
+            ..Default::default()
+        })
+        .await
+        .map(|r| r.into_inner().session_id)
+}
+
+/// Streams frames into a session.
+pub async fn stream(
+    client: &mut GraspPlannerClient<Channel>,
+    session_id: &str,
+    frames: &[keygrasp::service::proto::v1::Frame],
+) -> Result<keygrasp::service::proto::v1::StreamFramesResponse, tonic::Status> {
+    let messages: Vec<_> = frames
+        .iter()
+        .map(|f| keygrasp::service::proto::v1::StreamFramesRequest {
+            session_id: session_id.into(),
+            frame: Some(f.clone()),
+        })
+        .collect();
+    client
+        .stream_frames(tokio_stream::iter(messages))
+        .await
+        .map(|r| r.into_inner())
+}
