@@ -150,3 +150,48 @@ async fn idle_sessions_expire() {
     assert_eq!(server.app.sessions.len(), 0);
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plan_requests_are_validated() {
+    let server = TestServer::start(test_config(shipped_models())).await;
+    let mut client = server.client().await;
+    let id = open(&mut client, "cup").await.unwrap();
+    let request = |task: &str| pb::PlanGraspRequest {
+        session_id: id.clone(),
+        task: task.into(),
+        ..Default::default()
+    };
+    let empty = client.plan_grasp(request("pour")).await.unwrap_err();
+    assert_eq!(empty.code(), Code::FailedPrecondition);
+    stream(&mut client, &id, &wire_frames("cup", 1, 9)[..1])
+        .await
+        .unwrap();
+    let unknown_task = client.plan_grasp(request("tool_use")).await.unwrap_err();
+    assert_eq!(unknown_task.code(), Code::NotFound);
+    assert!(
+        unknown_task.message().contains("pour"),
+        "{}",
+        unknown_task.message()
+    );
+    let weights = client
+        .plan_grasp(pb::PlanGraspRequest {
+            weights: Some(pb::Weights {
+                w1: 0.5,
+                w2: 0.5,
+                w3: 0.5,
+            }),
+            ..request("pour")
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(weights.code(), Code::InvalidArgument);
+    let mode = client
+        .plan_grasp(pb::PlanGraspRequest {
+            mode: 7,
+            ..request("pour")
+        })
+        .await
+        .unwrap_err();
+    assert_eq!(mode.code(), Code::InvalidArgument);
+    server.stop().await;
+}

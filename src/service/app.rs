@@ -14,6 +14,9 @@ use super::session::{KeypointView, Outcome, Session};
 use super::sessions::{lock, SessionTable};
 use super::{convert, metrics};
 use crate::fusion::{FusionConfig, PsdfGrid};
+use crate::grasp::PlannerConfig;
+use crate::robot::Reachability;
+use convert::PlanMode;
 use metrics_exporter_prometheus::PrometheusHandle;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -156,7 +159,7 @@ impl App {
         } else {
             req.gripper.clone()
         };
-        self.models()?.check_gripper(&gripper)?;
+        self.models()?.gripper(&gripper)?;
         let mut fusion = FusionConfig::default();
         if req.voxel_size_m > 0.0 {
             fusion.voxel_size_m = req.voxel_size_m;
@@ -365,9 +368,83 @@ impl App {
         self: &Arc<Self>,
         req: pb::PlanGraspRequest,
     ) -> Result<pb::PlanGraspResponse, ServiceError> {
-        let _session = self.sessions.get(&req.session_id)?;
+        let session = self.sessions.get(&req.session_id)?;
+        let config = self.planner_config(&req)?;
+        let app = self.clone();
+        let start = Instant::now();
+        let response = tokio::task::spawn_blocking(move || {
+            tracing::info_span!("plan", task = req.task)
+                .in_scope(|| app.plan_blocking(&session, &req, config))
+        })
+        .await
+        .map_err(ServiceError::from_join)??;
+        tracing::info!(
+            elapsed_ms = start.elapsed().as_secs_f64() * 1000.0,
+            "planned"
+        );
+        Ok(response)
+    }
+
+    /// The planner settings a request asks for, validated.
+    fn planner_config(&self, req: &pb::PlanGraspRequest) -> Result<PlannerConfig, ServiceError> {
+        let mut config = PlannerConfig {
+            baseline: convert::plan_mode_from_pb(req.mode)? == PlanMode::Baseline,
+            max_grasps: if req.max_grasps == 0 {
+                self.config.default_max_grasps as usize
+            } else {
+                req.max_grasps as usize
+            },
+            seed: req.seed,
+            ..PlannerConfig::default()
+        };
+        if config.max_grasps > 100 {
+            return Err(ServiceError::InvalidArgument(format!(
+                "max_grasps {} is more than 100",
+                config.max_grasps
+            )));
+        }
+        if let Some(w) = &req.weights {
+            config.weights = [w.w1, w.w2, w.w3];
+        }
+        // The planner's own check gives the message (weights sum to 1, non-negative, ...).
+        config.effective_weights()?;
+        Ok(config)
+    }
+
+    fn plan_blocking(
+        &self,
+        session: &Mutex<Session>,
+        req: &pb::PlanGraspRequest,
+        config: PlannerConfig,
+    ) -> Result<pb::PlanGraspResponse, ServiceError> {
+        let models = self.models()?;
+        let session = lock(session);
+        let class = models.class(&session.object_class)?;
+        if !class.tasks.iter().any(|t| *t == req.task) {
+            return Err(ServiceError::NotFound(format!(
+                "class {:?} has no task {:?}; its tasks are {}",
+                class.name,
+                req.task,
+                class.tasks.join(", ")
+            )));
+        }
+        if session.frames_fused == 0 {
+            return Err(ServiceError::FailedPrecondition(
+                "the session has no fused frame yet: stream frames before planning".into(),
+            ));
+        }
+        let gripper = models.gripper(&session.gripper)?;
+        let _reach = Reachability::new(
+            models.robot.clone(),
+            session.world_from_base,
+            gripper.flange_from_tcp()?,
+        )
+        .with_table(Some(session.table));
+        let _ = config;
         Err(ServiceError::Unavailable(
-            "planning needs kg/planner's pipeline::plan, which is not merged into this build"
+            "PlanGrasp needs the one-call pipeline (pipeline::plan of kg/planner: perceive, \
+             score with the task model, plan) and the task-model registry of kg/task; neither \
+             is merged into this build"
                 .into(),
         ))
     }

@@ -273,6 +273,49 @@ pub fn frame_to_pb(
     }
 }
 
+/// How a plan is scored.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum PlanMode {
+    /// P1 + P2 + P3 with sampling by the task model.
+    TaskModel,
+    /// The paper's baseline: P1 and P2, uniform sampling.
+    Baseline,
+}
+
+/// The wire enum; unknown values are rejected (an old server must not silently plan
+/// something else than a newer client asked for).
+pub fn plan_mode_from_pb(mode: i32) -> Result<PlanMode, ServiceError> {
+    match pb::PlanMode::try_from(mode) {
+        Ok(pb::PlanMode::Unspecified | pb::PlanMode::TaskModel) => Ok(PlanMode::TaskModel),
+        Ok(pb::PlanMode::Baseline) => Ok(PlanMode::Baseline),
+        Err(_) => Err(invalid(format!("unknown plan mode {mode}"))),
+    }
+}
+
+/// Wire grasp of a planner grasp, ranked from 1.
+pub fn grasp_to_pb(rank: usize, grasp: &crate::grasp::Grasp) -> pb::Grasp {
+    pb::Grasp {
+        rank: rank as u32,
+        world_from_tcp: Some(pose_to_pb(&grasp.world_from_tcp)),
+        width_m: grasp.width_m,
+        contacts: grasp
+            .contacts
+            .iter()
+            .map(|c| pb::Contact {
+                point: Some(point_to_pb(&c.point)),
+                normal: Some(vector_to_pb(&c.normal)),
+            })
+            .collect(),
+        score: Some(pb::Score {
+            total: grasp.score.total,
+            p1: grasp.score.p1,
+            p2: grasp.score.p2,
+            p3: grasp.score.p3,
+        }),
+        joints_rad: grasp.joints.to_vec(),
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

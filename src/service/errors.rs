@@ -9,7 +9,9 @@
 use crate::camera::CameraError;
 use crate::fusion::FusionError;
 use crate::geometry::PoseError;
+use crate::grasp::GraspError;
 use crate::keypoints::KeypointError;
+use crate::robot::RobotError;
 use crate::store::StoreError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
@@ -161,6 +163,31 @@ impl From<FusionError> for ServiceError {
             FusionError::NoFrames | FusionError::EmptySurface(_) => {
                 ServiceError::FailedPrecondition(err.to_string())
             }
+        }
+    }
+}
+
+impl From<RobotError> for ServiceError {
+    fn from(err: RobotError) -> Self {
+        // The robot comes from the server's own store: a broken URDF is the operator's.
+        ServiceError::Internal(err.to_string())
+    }
+}
+
+impl From<GraspError> for ServiceError {
+    fn from(err: GraspError) -> Self {
+        match &err {
+            // Planner settings come from the request (weights, max grasps).
+            GraspError::InvalidConfig(_) => ServiceError::InvalidArgument(err.to_string()),
+            // Gripper files are the server's; a bad one is found at load.
+            GraspError::GripperIo { .. }
+            | GraspError::GripperParse { .. }
+            | GraspError::InvalidGripper { .. } => ServiceError::Internal(err.to_string()),
+            // A surface the planner cannot use: too little of the object was seen.
+            GraspError::Surface(_) | GraspError::Mesh(_) => {
+                ServiceError::FailedPrecondition(err.to_string())
+            }
+            GraspError::TaskScores(_) => ServiceError::Internal(err.to_string()),
         }
     }
 }

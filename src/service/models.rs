@@ -2,7 +2,9 @@
 //! task-model registry, every (class, task) model), behind an `Arc` that uploads swap.
 
 use super::errors::ServiceError;
+use crate::grasp::Gripper;
 use crate::keypoints::ClassDef;
+use crate::robot::{Robot, URDF_RELATIVE_PATH};
 use crate::store::ModelStore;
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -14,6 +16,10 @@ pub struct Models {
     pub store: ModelStore,
     /// Class definitions by name.
     pub classes: Arc<BTreeMap<String, ClassDef>>,
+    /// The arm (`robots/panda.urdf`).
+    pub robot: Arc<Robot>,
+    /// Grippers by file stem (`grippers/<name>.json`).
+    pub grippers: BTreeMap<String, Arc<Gripper>>,
 }
 
 impl Models {
@@ -27,23 +33,40 @@ impl Models {
                 dir.display()
             )));
         }
+        let robot = Robot::from_urdf(&store.path(Path::new(URDF_RELATIVE_PATH))?)?;
+        let mut grippers = BTreeMap::new();
+        for rel in store.list(Path::new("grippers"))? {
+            if rel.extension().and_then(|e| e.to_str()) != Some("json") {
+                continue;
+            }
+            let Some(stem) = rel.file_stem().and_then(|s| s.to_str()) else {
+                continue;
+            };
+            let gripper = Gripper::load(&store.path(&rel)?)?;
+            grippers.insert(stem.to_string(), Arc::new(gripper));
+        }
+        if grippers.is_empty() {
+            return Err(ServiceError::Unavailable(format!(
+                "model store {} has no gripper in grippers/",
+                dir.display()
+            )));
+        }
         Ok(Models {
             store,
             classes: Arc::new(classes),
+            robot: Arc::new(robot),
+            grippers,
         })
     }
 
-    /// Checks a gripper file exists under `grippers/` (it is loaded when planning).
-    pub fn check_gripper(&self, name: &str) -> Result<(), ServiceError> {
-        crate::store::validate_name(name)?;
-        let rel = Path::new("grippers").join(format!("{name}.json"));
-        if self.store.exists(&rel)? {
-            Ok(())
-        } else {
-            Err(ServiceError::InvalidArgument(format!(
-                "unknown gripper {name:?}: no models/grippers/{name}.json"
-            )))
-        }
+    /// A gripper by name; INVALID_ARGUMENT naming the known ones otherwise.
+    pub fn gripper(&self, name: &str) -> Result<&Arc<Gripper>, ServiceError> {
+        self.grippers.get(name).ok_or_else(|| {
+            ServiceError::InvalidArgument(format!(
+                "unknown gripper {name:?}; this server has {}",
+                self.grippers.keys().cloned().collect::<Vec<_>>().join(", ")
+            ))
+        })
     }
 
     /// The definition of a class; INVALID_ARGUMENT naming the known classes otherwise.
