@@ -55,6 +55,8 @@ pub struct RecentPlan {
     pub latency_ms: f64,
     /// The heatmap of the task scores with the best grasp, PNG bytes.
     pub heatmap_png: Option<Vec<u8>>,
+    /// The scored surface as a binary PLY (points, normals, `score` property).
+    pub surface_ply: Option<Vec<u8>>,
 }
 
 /// The shared state of a running server.
@@ -251,6 +253,33 @@ impl App {
         lock(&self.recent_plans).iter().rev().cloned().collect()
     }
 
+    /// The heatmap PNG of a recent plan.
+    pub fn plan_heatmap_png(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
+        self.recent_plan(plan_id)?
+            .heatmap_png
+            .ok_or_else(|| ServiceError::NotFound(format!("plan {plan_id:?} has no heatmap")))
+    }
+
+    /// The scored surface PLY of a recent plan.
+    pub fn plan_surface_ply(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
+        self.recent_plan(plan_id)?
+            .surface_ply
+            .ok_or_else(|| ServiceError::NotFound(format!("plan {plan_id:?} has no surface")))
+    }
+
+    fn recent_plan(&self, plan_id: &str) -> Result<RecentPlan, ServiceError> {
+        lock(&self.recent_plans)
+            .iter()
+            .find(|p| p.plan_id == plan_id)
+            .cloned()
+            .ok_or_else(|| {
+                ServiceError::NotFound(format!(
+                    "plan {plan_id:?} is not among the {} most recent plans",
+                    self.config.recent_plans
+                ))
+            })
+    }
+
     /// Outcome counts per `model@version`.
     pub fn outcome_counts(&self) -> BTreeMap<String, OutcomeCounts> {
         lock(&self.outcomes).clone()
@@ -420,7 +449,7 @@ impl App {
         let models = self.models()?;
         let session = lock(session);
         let class = models.class(&session.object_class)?;
-        if !class.tasks.iter().any(|t| *t == req.task) {
+        if !class.tasks.contains(&req.task) {
             return Err(ServiceError::NotFound(format!(
                 "class {:?} has no task {:?}; its tasks are {}",
                 class.name,

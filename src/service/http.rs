@@ -26,6 +26,7 @@ pub fn router(app: Arc<App>) -> Router {
     Router::new()
         .route("/", get(dashboard_page))
         .route("/plans/{plan_id}/heatmap.png", get(heatmap_png))
+        .route("/plans/{plan_id}/surface.ply", get(surface_ply))
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
         .route("/metrics", get(metrics_text))
@@ -64,6 +65,7 @@ fn route_label(path: &str) -> &'static str {
     match path {
         "/" => "/",
         "/plans/{plan_id}/heatmap.png" => "/plans/{plan_id}/heatmap.png",
+        "/plans/{plan_id}/surface.ply" => "/plans/{plan_id}/surface.ply",
         "/healthz" => "/healthz",
         "/readyz" => "/readyz",
         "/metrics" => "/metrics",
@@ -136,17 +138,16 @@ async fn heatmap_png(
     State(app): State<Arc<App>>,
     Path(plan_id): Path<String>,
 ) -> Result<Response, ServiceError> {
-    let png = app
-        .recent_plans()
-        .into_iter()
-        .find(|p| p.plan_id == plan_id)
-        .and_then(|p| p.heatmap_png)
-        .ok_or_else(|| {
-            ServiceError::NotFound(format!(
-                "no heatmap for plan {plan_id:?} (only recent plans are kept)"
-            ))
-        })?;
+    let png = app.plan_heatmap_png(&plan_id)?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+async fn surface_ply(
+    State(app): State<Arc<App>>,
+    Path(plan_id): Path<String>,
+) -> Result<Response, ServiceError> {
+    let ply = app.plan_surface_ply(&plan_id)?;
+    Ok(([(header::CONTENT_TYPE, "application/octet-stream")], ply).into_response())
 }
 
 async fn list_models(State(app): State<Arc<App>>) -> Result<Json<serde_json::Value>, ServiceError> {
