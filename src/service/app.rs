@@ -6,16 +6,21 @@
 //! plan occupies one blocking thread and never an async worker: other sessions keep being
 //! served while it runs.
 
+use super::artefacts;
 use super::config::ServiceConfig;
 use super::errors::ServiceError;
 use super::models::Models;
 use super::proto::v1 as pb;
-use super::session::{KeypointView, Outcome, Session};
+use super::session::{KeypointView, Outcome, PlanSummary, Session};
 use super::sessions::{lock, SessionTable};
 use super::{convert, metrics};
+use crate::fusion::ExtractConfig;
 use crate::fusion::{FusionConfig, PsdfGrid};
 use crate::grasp::PlannerConfig;
+use crate::pipeline::perceive::perceive;
+use crate::pipeline::plan::{plan as pipeline_plan, TaskScorer};
 use crate::robot::Reachability;
+use crate::task_model::{Exemplar, ResolvedModel};
 use convert::PlanMode;
 use metrics_exporter_prometheus::PrometheusHandle;
 use std::collections::{BTreeMap, VecDeque};
@@ -447,7 +452,7 @@ impl App {
         config: PlannerConfig,
     ) -> Result<pb::PlanGraspResponse, ServiceError> {
         let models = self.models()?;
-        let session = lock(session);
+        let mut session = lock(session);
         let class = models.class(&session.object_class)?;
         if !class.tasks.contains(&req.task) {
             return Err(ServiceError::NotFound(format!(
@@ -462,63 +467,254 @@ impl App {
                 "the session has no fused frame yet: stream frames before planning".into(),
             ));
         }
-        let gripper = models.gripper(&session.gripper)?;
-        let _reach = Reachability::new(
+        let gripper = models.gripper(&session.gripper)?.clone();
+        let reach = Reachability::new(
             models.robot.clone(),
             session.world_from_base,
             gripper.flange_from_tcp()?,
         )
         .with_table(Some(session.table));
-        let _ = config;
-        Err(ServiceError::Unavailable(
-            "PlanGrasp needs the one-call pipeline (pipeline::plan of kg/planner: perceive, \
-             score with the task model, plan) and the task-model registry of kg/task; neither \
-             is merged into this build"
-                .into(),
-        ))
+        // The registry as it is now: an upload during this plan does not change it.
+        let registry = models.registry();
+        let resolved = if config.baseline {
+            // The baseline ignores the model, but reports its scores when there is one.
+            registry.resolve(&class.name, &req.task).ok()
+        } else {
+            Some(registry.resolve(&class.name, &req.task)?)
+        };
+        let frames = session.keypoint_frames();
+        let extract = ExtractConfig {
+            seed: req.seed,
+            ..ExtractConfig::default()
+        };
+        let start = Instant::now();
+        let perception = tracing::info_span!("perceive").in_scope(|| {
+            perceive(
+                &session.grid,
+                &frames,
+                &class,
+                &session.given_keypoints_3d,
+                &extract,
+            )
+        })?;
+        let perceive_ms = start.elapsed().as_secs_f64() * 1000.0;
+        let scorer = resolved.as_ref().map(Scorer);
+        let report = tracing::info_span!("plan_grasps").in_scope(|| {
+            pipeline_plan(
+                &perception.extraction,
+                &perception.keypoints,
+                scorer.as_ref().map(|s| s as &dyn TaskScorer),
+                &session.table,
+                &gripper,
+                &reach,
+                &config,
+            )
+        })?;
+        let mut timings_ms = report.output.timings_ms.clone();
+        timings_ms.insert("perceive".into(), perceive_ms);
+        for (stage, ms) in &timings_ms {
+            metrics::stage_ms(stage, *ms);
+        }
+        let (model_id, model_version) = match (&report.model, config.baseline) {
+            (_, true) => (String::new(), 0),
+            (Some(m), false) => (m.id.clone(), m.version),
+            (None, false) => (String::new(), 0),
+        };
+        let mode = if config.baseline {
+            "baseline"
+        } else {
+            "task_model"
+        };
+        let model_label = if config.baseline {
+            "baseline".to_string()
+        } else {
+            format!("{model_id}@{model_version}")
+        };
+        metrics::plan(mode, &model_label);
+        let plan_id = new_plan_id();
+        session.plans.push(PlanSummary {
+            plan_id: plan_id.clone(),
+            task: req.task.clone(),
+            model_id: if config.baseline {
+                "baseline".into()
+            } else {
+                model_id.clone()
+            },
+            model_version,
+            grasps: report.output.grasps.len(),
+        });
+        let object_class = session.object_class.clone();
+        drop(session);
+
+        let artefacts = artefacts::render(&perception, &report, &class, &gripper);
+        if let Err(err) = &artefacts {
+            tracing::warn!(error = %err, "cannot render the plan's heatmap");
+        }
+        let (heatmap_png, surface_ply) = artefacts.unwrap_or((None, None));
+        self.remember_plan(RecentPlan {
+            plan_id: plan_id.clone(),
+            object_class,
+            task: req.task.clone(),
+            model_id: model_label,
+            model_version,
+            grasps: report.output.grasps.len(),
+            best_score: report.output.grasps.first().map(|g| g.score.total),
+            latency_ms: timings_ms.values().sum(),
+            heatmap_png,
+            surface_ply,
+        });
+        Ok(pb::PlanGraspResponse {
+            plan_id,
+            grasps: report
+                .output
+                .grasps
+                .iter()
+                .enumerate()
+                .map(|(i, g)| convert::grasp_to_pb(i + 1, g))
+                .collect(),
+            keypoints: report
+                .keypoints
+                .iter()
+                .map(|(name, p)| pb::Keypoint3d {
+                    name: name.clone(),
+                    position: Some(convert::point_to_pb(p)),
+                })
+                .collect(),
+            missing_keypoints: perception.keypoints.missing.clone(),
+            model_id,
+            model_version,
+            timings_ms: timings_ms.into_iter().collect(),
+            dropped: report
+                .output
+                .dropped
+                .iter()
+                .map(|(k, v)| (k.clone(), *v as u64))
+                .collect(),
+        })
     }
 
     /// Every (class, task) the server can plan for.
     pub fn list_models(&self) -> Result<Vec<pb::ModelInfo>, ServiceError> {
-        Err(no_registry())
+        Ok(self
+            .models()?
+            .rows()
+            .into_iter()
+            .map(|r| pb::ModelInfo {
+                object_class: r.class,
+                task: r.task,
+                model_id: r.model_id,
+                version: r.version,
+                exemplar_count: r.exemplar_ids.len() as u32,
+            })
+            .collect())
     }
 
     /// `GET /v1/models`.
     pub fn models_json(&self) -> Result<serde_json::Value, ServiceError> {
-        Err(no_registry())
+        Ok(serde_json::json!({ "models": self.models()?.rows() }))
     }
 
     /// `GET /v1/models/{class}/{task}`.
-    pub fn model_json(&self, _class: &str, _task: &str) -> Result<serde_json::Value, ServiceError> {
-        Err(no_registry())
+    pub fn model_json(&self, class: &str, task: &str) -> Result<serde_json::Value, ServiceError> {
+        let models = self.models()?;
+        models
+            .class(class)
+            .map_err(|e| ServiceError::NotFound(e.to_string()))?;
+        let row = models
+            .rows()
+            .into_iter()
+            .find(|r| r.class == class && r.task == task)
+            .ok_or_else(|| {
+                ServiceError::NotFound(format!("class {class:?} has no task {task:?}"))
+            })?;
+        serde_json::to_value(row).map_err(|e| ServiceError::Internal(e.to_string()))
     }
 
-    /// `POST /v1/exemplars`: validate, store, retrain, swap; returns the new model version.
+    /// `POST /v1/exemplars`: validate, store, retrain off the runtime, swap; returns the new
+    /// model version.
     pub async fn add_exemplar(
         self: &Arc<Self>,
-        _exemplar: serde_json::Value,
+        exemplar: Exemplar,
     ) -> Result<serde_json::Value, ServiceError> {
-        Err(no_registry())
+        self.models()?;
+        let app = self.clone();
+        let model = format!("{}/{}", exemplar.class, exemplar.task);
+        let start = Instant::now();
+        let result = tokio::task::spawn_blocking(move || {
+            let models = app.models()?;
+            tracing::info_span!("retrain", model = %format!("{}/{}", exemplar.class, exemplar.task))
+                .in_scope(|| models.add_exemplar(exemplar))
+        })
+        .await
+        .map_err(ServiceError::from_join)?;
+        metrics::retrain(&model, result.is_ok(), start.elapsed());
+        let added = result?;
+        tracing::info!(
+            model,
+            version = added.model.version,
+            "exemplar added, model swapped in"
+        );
+        Ok(serde_json::json!({
+            "id": added.exemplar_id,
+            "model_id": added.model.id(),
+            "version": added.model.version,
+            "exemplar_ids": added.model.exemplar_ids,
+        }))
     }
 
     /// `GET /v1/exemplars/{id}`.
-    pub fn exemplar_json(&self, _id: &str) -> Result<serde_json::Value, ServiceError> {
-        Err(no_registry())
+    pub fn exemplar_json(&self, id: &str) -> Result<serde_json::Value, ServiceError> {
+        let exemplar = self.models()?.exemplar(id)?;
+        serde_json::to_value(exemplar).map_err(|e| ServiceError::Internal(e.to_string()))
     }
 
     /// `DELETE /v1/exemplars/{id}`: remove, retrain, swap.
     pub async fn delete_exemplar(
         self: &Arc<Self>,
-        _id: &str,
+        id: &str,
     ) -> Result<serde_json::Value, ServiceError> {
-        Err(no_registry())
+        self.models()?;
+        let app = self.clone();
+        let owned = id.to_string();
+        let start = Instant::now();
+        let result = tokio::task::spawn_blocking(move || app.models()?.delete_exemplar(&owned))
+            .await
+            .map_err(ServiceError::from_join)?;
+        let model = result?;
+        metrics::retrain(&model.id(), true, start.elapsed());
+        Ok(serde_json::json!({
+            "deleted": id,
+            "model_id": model.id(),
+            "version": model.version,
+        }))
     }
 }
 
-fn no_registry() -> ServiceError {
-    ServiceError::Unavailable(
-        "models need kg/task's registry, which is not merged into this build".into(),
-    )
+/// 64 random bits as hex: a plan id only has to be unique within a session.
+fn new_plan_id() -> String {
+    format!("{:016x}", rand::random::<u64>())
+}
+
+/// The registry's resolved model as the planner's [`TaskScorer`].
+struct Scorer<'a>(&'a ResolvedModel);
+
+impl TaskScorer for Scorer<'_> {
+    fn model_id(&self) -> String {
+        self.0.model_id()
+    }
+    fn model_version(&self) -> u64 {
+        self.0.version()
+    }
+    fn required_keypoints(&self) -> Vec<String> {
+        self.0.required_keypoints()
+    }
+    fn score_points(
+        &self,
+        points: &[crate::geometry::Point3],
+        keypoints: &crate::keypoints::Keypoints3d,
+    ) -> Result<Vec<f64>, String> {
+        self.0.score(points, keypoints).map_err(|e| e.to_string())
+    }
 }
 
 /// The default robot base of the team's world conventions: 0.45 m behind the object.

@@ -11,8 +11,11 @@ use crate::fusion::FusionError;
 use crate::geometry::PoseError;
 use crate::grasp::GraspError;
 use crate::keypoints::KeypointError;
+use crate::pipeline::perceive::PerceiveError;
+use crate::pipeline::plan::PipelineError;
 use crate::robot::RobotError;
 use crate::store::StoreError;
+use crate::task_model::TaskModelError;
 use axum::http::StatusCode;
 use axum::response::{IntoResponse, Response};
 
@@ -188,6 +191,64 @@ impl From<GraspError> for ServiceError {
                 ServiceError::FailedPrecondition(err.to_string())
             }
             GraspError::TaskScores(_) => ServiceError::Internal(err.to_string()),
+        }
+    }
+}
+
+impl From<TaskModelError> for ServiceError {
+    fn from(err: TaskModelError) -> Self {
+        use TaskModelError as E;
+        let message = err.to_string();
+        match err {
+            E::Store(store) => store.into(),
+            E::Keypoint(keypoint) => keypoint.into(),
+            // What the client named does not exist.
+            E::UnknownTask { .. } | E::NoModel { .. } | E::ExemplarNotFound(_) => {
+                ServiceError::NotFound(message)
+            }
+            // Bad exemplar content, or a class the server does not know.
+            E::UnknownClass(_)
+            | E::UnknownKeypoint { .. }
+            | E::NotFinite(_)
+            | E::NoGraspPoints
+            | E::CoincidingKeypoints { .. }
+            | E::Borrowed { .. }
+            | E::NoTrainingData { .. }
+            | E::Fit { .. } => ServiceError::InvalidArgument(message),
+            // Well-formed, but the state does not allow it (409 on HTTP).
+            E::MissingKeypoints { .. }
+            | E::ExemplarExists(_)
+            | E::LastExemplar { .. }
+            | E::EmptySurface => ServiceError::FailedPrecondition(message),
+            // The store's model files disagree with their paths, or sim failed: ours.
+            E::Mismatch { .. } | E::Sim(_) => ServiceError::Internal(message),
+        }
+    }
+}
+
+impl From<PerceiveError> for ServiceError {
+    fn from(err: PerceiveError) -> Self {
+        match err {
+            PerceiveError::Fusion(fusion) => fusion.into(),
+            // Planning before the object was seen well enough.
+            PerceiveError::NoFrames | PerceiveError::EmptySurface => {
+                ServiceError::FailedPrecondition(err.to_string())
+            }
+        }
+    }
+}
+
+impl From<PipelineError> for ServiceError {
+    fn from(err: PipelineError) -> Self {
+        match err {
+            PipelineError::Grasp(grasp) => grasp.into(),
+            // The frames did not show a keypoint the task model needs.
+            PipelineError::MissingKeypoints { .. } => {
+                ServiceError::FailedPrecondition(err.to_string())
+            }
+            PipelineError::Scoring { .. } | PipelineError::NoTaskModel => {
+                ServiceError::Internal(err.to_string())
+            }
         }
     }
 }

@@ -174,7 +174,7 @@ async fn post_exemplar(
 ) -> Result<Response, ServiceError> {
     require_admin(&app, &headers)?;
     let body = body.map_err(body_error)?;
-    let exemplar = parse_json(&body)?;
+    let exemplar: crate::task_model::Exemplar = parse_json(&body)?;
     let created = app.add_exemplar(exemplar).await?;
     Ok((StatusCode::CREATED, Json(created)).into_response())
 }

@@ -13,6 +13,7 @@
 //! ```
 
 pub mod app;
+pub mod artefacts;
 pub mod config;
 pub mod convert;
 pub mod dashboard;

@@ -1,21 +1,46 @@
-//! What the server loads from the model store at start: class definitions (and, with the
-//! task-model registry, every (class, task) model), behind an `Arc` that uploads swap.
+//! What the server loads from the model store at start — class definitions, every (class,
+//! task) task model, the arm and the grippers — and the hot swap of task models.
+//!
+//! Readers take the current registry `Arc` (a pointer copy under a read lock held for
+//! nanoseconds) and keep it for the whole request, so a plan in flight finishes with the
+//! models it started with. Uploads are serialised by a writer lock: the registry is cloned
+//! (cheap: models sit behind `Arc`s), the clone validates, stores and refits, and only then
+//! replaces the current one. A failed upload changes nothing.
 
 use super::errors::ServiceError;
+use super::sessions::lock;
 use crate::grasp::Gripper;
 use crate::keypoints::ClassDef;
 use crate::robot::{Robot, URDF_RELATIVE_PATH};
 use crate::store::ModelStore;
+use crate::task_model::{AddedExemplar, Exemplar, ModelRegistry, TaskModel};
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex, RwLock};
+
+/// One row of the model listing.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ModelRow {
+    /// Object class.
+    pub class: String,
+    /// Task.
+    pub task: String,
+    /// `"<class>/<task>"` of the model that scores (another class's when borrowed).
+    pub model_id: String,
+    /// Its version (0 when no model is trained).
+    pub version: u64,
+    /// Exemplars it was trained on.
+    pub exemplar_ids: Vec<String>,
+    /// True when borrowed from another class (H2).
+    pub borrowed: bool,
+}
 
 /// The loaded model store.
 pub struct Models {
     /// The store on disk.
     pub store: ModelStore,
-    /// Class definitions by name.
-    pub classes: Arc<BTreeMap<String, ClassDef>>,
+    registry: RwLock<Arc<ModelRegistry>>,
+    writer: Mutex<()>,
     /// The arm (`robots/panda.urdf`).
     pub robot: Arc<Robot>,
     /// Grippers by file stem (`grippers/<name>.json`).
@@ -26,8 +51,8 @@ impl Models {
     /// Opens the store and loads everything; errors name the file at fault.
     pub fn load(dir: &Path) -> Result<Models, ServiceError> {
         let store = ModelStore::open(dir)?;
-        let classes = store.classes()?;
-        if classes.is_empty() {
+        let registry = ModelRegistry::load(&store)?;
+        if registry.classes().is_empty() {
             return Err(ServiceError::Unavailable(format!(
                 "model store {} has no class definitions",
                 dir.display()
@@ -53,10 +78,26 @@ impl Models {
         }
         Ok(Models {
             store,
-            classes: Arc::new(classes),
+            registry: RwLock::new(Arc::new(registry)),
+            writer: Mutex::new(()),
             robot: Arc::new(robot),
             grippers,
         })
+    }
+
+    /// The current registry; keep it for the whole request.
+    pub fn registry(&self) -> Arc<ModelRegistry> {
+        self.registry
+            .read()
+            .unwrap_or_else(|poisoned| poisoned.into_inner())
+            .clone()
+    }
+
+    fn swap(&self, next: ModelRegistry) {
+        *self
+            .registry
+            .write()
+            .unwrap_or_else(|poisoned| poisoned.into_inner()) = Arc::new(next);
     }
 
     /// A gripper by name; INVALID_ARGUMENT naming the known ones otherwise.
@@ -70,12 +111,73 @@ impl Models {
     }
 
     /// The definition of a class; INVALID_ARGUMENT naming the known classes otherwise.
-    pub fn class(&self, name: &str) -> Result<&ClassDef, ServiceError> {
-        self.classes.get(name).ok_or_else(|| {
+    pub fn class(&self, name: &str) -> Result<Arc<ClassDef>, ServiceError> {
+        let registry = self.registry();
+        registry.classes().get(name).cloned().ok_or_else(|| {
             ServiceError::InvalidArgument(format!(
                 "unknown object class {name:?}; this server knows {}",
-                self.classes.keys().cloned().collect::<Vec<_>>().join(", ")
+                registry
+                    .classes()
+                    .keys()
+                    .cloned()
+                    .collect::<Vec<_>>()
+                    .join(", ")
             ))
         })
+    }
+
+    /// Every (class, task) and the model that serves it.
+    pub fn rows(&self) -> Vec<ModelRow> {
+        let registry = self.registry();
+        let mut rows = Vec::new();
+        for (name, class) in registry.classes() {
+            for task in &class.tasks {
+                let row = match registry.resolve(name, task) {
+                    Ok(resolved) => ModelRow {
+                        class: name.clone(),
+                        task: task.clone(),
+                        model_id: resolved.model_id(),
+                        version: resolved.version(),
+                        exemplar_ids: resolved.model.exemplar_ids.clone(),
+                        borrowed: resolved.is_borrowed(),
+                    },
+                    Err(_) => ModelRow {
+                        class: name.clone(),
+                        task: task.clone(),
+                        model_id: String::new(),
+                        version: 0,
+                        exemplar_ids: Vec::new(),
+                        borrowed: class.borrow.contains_key(task),
+                    },
+                };
+                rows.push(row);
+            }
+        }
+        rows
+    }
+
+    /// Stores an exemplar, refits its model and swaps it in (blocking: call off the runtime).
+    pub fn add_exemplar(&self, exemplar: Exemplar) -> Result<AddedExemplar, ServiceError> {
+        let _writer = lock(&self.writer);
+        let mut next = (*self.registry()).clone();
+        let added = next.add_exemplar(&self.store, exemplar)?;
+        self.swap(next);
+        Ok(added)
+    }
+
+    /// Deletes an exemplar, refits its model and swaps it in (blocking).
+    pub fn delete_exemplar(&self, id: &str) -> Result<Arc<TaskModel>, ServiceError> {
+        crate::store::validate_name(id)?;
+        let _writer = lock(&self.writer);
+        let mut next = (*self.registry()).clone();
+        let model = next.delete_exemplar(&self.store, id)?;
+        self.swap(next);
+        Ok(model)
+    }
+
+    /// A stored exemplar.
+    pub fn exemplar(&self, id: &str) -> Result<Exemplar, ServiceError> {
+        crate::store::validate_name(id)?;
+        Ok(self.registry().get_exemplar(&self.store, id)?)
     }
 }

@@ -5,7 +5,7 @@
 //! Depth buffers are dropped as soon as a frame is fused (the grid holds what they said), so a
 //! session's memory is the grid plus a few hundred bytes per frame.
 
-use crate::camera::{Intrinsics, Keypoint2d};
+use crate::camera::{DepthImage, Frame, Intrinsics, Keypoint2d};
 use crate::fusion::PsdfGrid;
 use crate::geometry::{Isometry3, Plane, Point3};
 use std::collections::BTreeMap;
@@ -101,6 +101,27 @@ impl Session {
             .map(KeypointView::memory_bytes)
             .sum::<usize>()
             + self.given_keypoints_3d.len() * 64
+    }
+
+    /// The frames as triangulation needs them: intrinsics, pose and 2-D keypoints. Their
+    /// depth buffers were dropped after fusion (triangulation reads no depth), so each
+    /// frame carries an empty depth image of the right size.
+    pub fn keypoint_frames(&self) -> Vec<Frame> {
+        self.keypoint_views
+            .iter()
+            .map(|v| Frame {
+                intrinsics: v.intrinsics,
+                depth: DepthImage {
+                    width: v.intrinsics.width,
+                    height: v.intrinsics.height,
+                    depth_m: Vec::new(),
+                },
+                mask: None,
+                color: None,
+                world_from_camera: v.world_from_camera,
+                keypoints_2d: v.keypoints_2d.clone(),
+            })
+            .collect()
     }
 
     /// The plan with this id, if this session produced it.

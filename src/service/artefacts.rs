@@ -1,0 +1,88 @@
+//! Pictures and files of a plan, kept for the dashboard and the demo: the task heatmap with
+//! the best grasp drawn as the gripper (task's `viz::heatmap`, planner's `viz::grasp`), and
+//! the scored surface as a PLY. Rendering failures never fail a plan: the caller logs them.
+
+use crate::geometry::ply::{write_points, PointProperty};
+use crate::grasp::Gripper;
+use crate::keypoints::ClassDef;
+use crate::pipeline::perceive::Perception;
+use crate::pipeline::plan::PlanReport;
+use crate::viz::grasp::{draw_grasp, GraspStyle};
+use crate::viz::heatmap::{render_heatmap, score_colour, HeatmapScene, ViewConfig};
+
+/// `(heatmap PNG, scored surface PLY)`; both `None` for a baseline plan without a model,
+/// which has no scores to show.
+pub type Artefacts = (Option<Vec<u8>>, Option<Vec<u8>>);
+
+/// Renders both artefacts.
+pub fn render(
+    perception: &Perception,
+    report: &PlanReport,
+    class: &ClassDef,
+    gripper: &Gripper,
+) -> Result<Artefacts, String> {
+    let Some(scores) = report.task_scores.as_deref() else {
+        return Ok((None, None));
+    };
+    let surface = &perception.extraction.surface;
+    let links: Vec<(String, String)> = class
+        .links
+        .iter()
+        .map(|l| (l.from.clone(), l.to.clone()))
+        .collect();
+    let scene = HeatmapScene {
+        points: &surface.points,
+        normals: Some(&surface.normals),
+        scores,
+        keypoints: &report.keypoints,
+        links: &links,
+    };
+    let view_config = ViewConfig {
+        width_px: 480,
+        height_px: 360,
+        ..ViewConfig::default()
+    };
+    let mut view = render_heatmap(&scene, &view_config).map_err(|e| e.to_string())?;
+    if let Some(best) = report.output.grasps.first() {
+        let camera = view.clone();
+        let project =
+            |p: &crate::geometry::Point3| camera.world_to_pixel(p).map(|(u, v, _)| (u, v));
+        draw_grasp(
+            &mut view.image,
+            &project,
+            gripper,
+            best,
+            &GraspStyle::default(),
+        );
+    }
+    let png = view.png_bytes().map_err(|e| e.to_string())?;
+
+    // write_points writes a file; a unique temporary one is read back and removed.
+    let path = std::env::temp_dir().join(format!(
+        "keygrasp-plan-{}-{:016x}.ply",
+        std::process::id(),
+        rand::random::<u64>()
+    ));
+    let colours: Vec<[u8; 3]> = scores.iter().map(|&s| score_colour(s)).collect();
+    let properties = [
+        PointProperty {
+            name: "score",
+            values: scores,
+        },
+        PointProperty {
+            name: "uncertainty",
+            values: &surface.uncertainty_m,
+        },
+    ];
+    let written = write_points(
+        &path,
+        &surface.points,
+        Some(&surface.normals),
+        Some(&colours),
+        &properties,
+    )
+    .map_err(|e| e.to_string())
+    .and_then(|()| std::fs::read(&path).map_err(|e| e.to_string()));
+    let _ = std::fs::remove_file(&path);
+    Ok((Some(png), Some(written?)))
+}
