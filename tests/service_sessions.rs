@@ -195,3 +195,34 @@ async fn plan_requests_are_validated() {
     assert_eq!(mode.code(), Code::InvalidArgument);
     server.stop().await;
 }
+
+#[tokio::test(flavor = "multi_thread", worker_threads = 2)]
+async fn plan_honours_the_client_deadline() {
+    let server = TestServer::start(test_config(shipped_models())).await;
+    let mut client = server.client().await;
+    let id = open(&mut client, "cup").await.unwrap();
+    stream(&mut client, &id, &wire_frames("cup", 1, 4))
+        .await
+        .unwrap();
+    // Perception and planning of four frames take well over 20 ms.
+    let mut request = tonic::Request::new(pb::PlanGraspRequest {
+        session_id: id.clone(),
+        task: "pour".into(),
+        ..Default::default()
+    });
+    // The header alone, as a client in another language sends it: tonic's own client would
+    // also enforce the deadline locally and report CANCELLED before the server's answer.
+    request
+        .metadata_mut()
+        .insert("grpc-timeout", "20m".parse().unwrap());
+    let err = client.plan_grasp(request).await.unwrap_err();
+    assert_eq!(err.code(), Code::DeadlineExceeded, "{err:?}");
+    // The session is still usable afterwards.
+    let closed = client
+        .close_session(pb::CloseSessionRequest { session_id: id })
+        .await
+        .unwrap()
+        .into_inner();
+    assert_eq!(closed.frames_fused, 4);
+    server.stop().await;
+}

@@ -146,9 +146,12 @@ impl GraspPlanner for GrpcService {
     ) -> Result<Response<pb::ReportOutcomeResponse>, Status> {
         let start = Instant::now();
         let req = request.into_inner();
-        let result = self
-            .app
-            .report_outcome(&req)
+        // The session may be busy planning: wait for its lock on a blocking thread.
+        let app = self.app.clone();
+        let result = tokio::task::spawn_blocking(move || app.report_outcome(&req))
+            .await
+            .map_err(ServiceError::from_join)
+            .and_then(|r| r)
             .map(|outcomes_recorded| pb::ReportOutcomeResponse { outcomes_recorded });
         finish("ReportOutcome", start, result)
     }
@@ -159,7 +162,13 @@ impl GraspPlanner for GrpcService {
         request: Request<pb::CloseSessionRequest>,
     ) -> Result<Response<pb::CloseSessionResponse>, Status> {
         let start = Instant::now();
-        let result = self.app.close_session(&request.into_inner().session_id);
+        let session_id = request.into_inner().session_id;
+        // The session may be busy planning: wait for its lock on a blocking thread.
+        let app = self.app.clone();
+        let result = tokio::task::spawn_blocking(move || app.close_session(&session_id))
+            .await
+            .map_err(ServiceError::from_join)
+            .and_then(|r| r);
         finish("CloseSession", start, result)
     }
 
