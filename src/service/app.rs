@@ -555,7 +555,11 @@ impl App {
             plan_id: plan_id.clone(),
             object_class,
             task: req.task.clone(),
-            model_id: model_label,
+            model_id: if config.baseline {
+                "baseline".into()
+            } else {
+                model_id.clone()
+            },
             model_version,
             grasps: report.output.grasps.len(),
             best_score: report.output.grasps.first().map(|g| g.score.total),
