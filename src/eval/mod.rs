@@ -1,1 +1,51 @@
-//! (module under construction)
+//! The paper's experiment (sec. IV, Table I and Fig. 5) reproduced in simulation (issue 5).
+//!
+//! - [`judge`]: the robot's "lift 10 cm and hold for 10 s" replaced by a quasi-static
+//!   lift-and-hold judge that closes the planned hand on the *ground-truth* mesh and asks
+//!   whether the true contacts carry the true mass ([`hold`] documents the force model).
+//! - [`suitability`]: the paper's visual "does it meet the task criteria" replaced by the
+//!   ground-truth part labels of `sim::task_region`.
+//! - [`protocol`]: the trials of Table I and Fig. 5 and the H3 sweep; [`report`] lays them
+//!   out like Table I with the paper's figures beside ours.
+//!
+//! Departures from the paper: no physical robot, so no dynamics — the lift is a load factor
+//! on gravity (1.5 g) and the contacts are rigid except for a 1 mm pad compliance; task
+//! suitability is decided from part labels and a 5 mm hand footprint margin rather than by
+//! eye. A trial whose planner returns no grasp counts as a failure (unstable, unsuitable).
+
+pub mod hold;
+pub mod judge;
+pub mod suitability;
+
+pub use hold::{analyse_hold, ContactLoad, HoldAnalysis, HoldContact, HoldLoad};
+pub use judge::{Judge, JudgeConfig, Outcome, TrueContact, Verdict, GRAVITY_M_S2};
+pub use suitability::{suitability, Suitability, FOOTPRINT_MARGIN_M};
+
+/// Why an evaluation step could not run (as opposed to a grasp failing, which is a
+/// [`Verdict`]).
+#[derive(Debug, thiserror::Error)]
+pub enum EvalError {
+    /// A setting is out of range.
+    #[error("invalid evaluation setting: {0}")]
+    InvalidConfig(String),
+    /// The ground-truth object is unusable.
+    #[error("ground-truth object: {0}")]
+    BadObject(String),
+    /// A mesh could not be built.
+    #[error("mesh: {0}")]
+    Mesh(#[from] crate::geometry::MeshError),
+    /// The gripper is invalid, or planning failed outright.
+    #[error("grasp: {0}")]
+    Grasp(#[from] crate::grasp::GraspError),
+    /// The (class, task) has no ground-truth region.
+    #[error("no task region for class {class:?}, task {task:?}")]
+    UnknownTask {
+        /// Class.
+        class: String,
+        /// Task.
+        task: String,
+    },
+    /// A scene could not be built.
+    #[error("scene: {0}")]
+    Sim(#[from] crate::sim::SimError),
+}
