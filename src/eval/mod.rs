@@ -15,6 +15,8 @@
 
 pub mod hold;
 pub mod judge;
+pub mod protocol;
+pub mod report;
 pub mod suitability;
 
 pub use hold::{analyse_hold, ContactLoad, HoldAnalysis, HoldContact, HoldLoad};
@@ -44,6 +46,20 @@ pub enum EvalError {
         class: String,
         /// Task.
         task: String,
+    },
+    /// A task model could not be found or used.
+    #[error("task model: {0}")]
+    Model(String),
+    /// Fusion or keypoint triangulation failed on a scene.
+    #[error("perception: {0}")]
+    Perception(String),
+    /// Writing the report failed.
+    #[error("report {path}: {message}")]
+    Report {
+        /// The file.
+        path: String,
+        /// What went wrong.
+        message: String,
     },
     /// A scene could not be built.
     #[error("scene: {0}")]

@@ -1,0 +1,282 @@
+//! The trials of Table I, Fig. 5 and the H3 sweep (sec. IV). One trial: an unseen instance
+//! (1–3, round robin so the trials split evenly), a random yaw, four noisy views, one
+//! perception (pSDF surface and triangulated keypoints), then for each model the same scene
+//! is planned (paired comparison), the best grasp is judged on the ground truth, and, if it
+//! holds, checked against both tasks' criteria. A planner that returns no grasp, or a model
+//! that cannot score the scene (missing keypoints), is a failed trial — never skipped.
+//!
+//! Departure, for time: the views are rendered at 640×360 (the D415's 1280×720 intrinsics
+//! halved) so that 30 trials per class and model finish in minutes on two cores; the noise
+//! model still uses the D415's focal length (eq. 7–8).
+
+use super::judge::{Judge, JudgeConfig, Verdict};
+use super::suitability::suitability;
+use super::EvalError;
+use crate::camera::Intrinsics;
+use crate::fusion::{ExtractConfig, FusionConfig};
+use crate::geometry::{Plane, Point3};
+use crate::grasp::{Gripper, PlannerConfig};
+use crate::keypoints::{ClassDef, Keypoints3d};
+use crate::pipeline::perceive::{perceive_frames, Perception};
+use crate::pipeline::plan::{plan, TaskScorer};
+use crate::robot::Reachability;
+use crate::sim::{render_scene, RenderConfig, Scene, SceneSpec};
+use crate::task_model::{ModelRegistry, ResolvedModel};
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use std::collections::BTreeMap;
+
+/// The classes of Table I, in the paper's row order.
+pub const TABLE_CLASSES: [&str; 5] = ["brush", "cup", "dustpan", "screwdriver", "spoon"];
+
+/// The task that is not handover: pour for the cup, tool use for the rest.
+pub fn tool_task(class: &str) -> &'static str {
+    if class == "cup" {
+        "pour"
+    } else {
+        "tool_use"
+    }
+}
+
+/// A model as the protocol runs it: the baseline or a task model.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, serde::Serialize)]
+pub enum ModelKind {
+    /// P1 and P2 only, uniform sampling.
+    Baseline,
+    /// The (possibly borrowed) task model of this task.
+    Task(String),
+}
+
+impl ModelKind {
+    /// Column name.
+    pub fn label(&self) -> String {
+        match self {
+            ModelKind::Baseline => "baseline".into(),
+            ModelKind::Task(t) => t.clone(),
+        }
+    }
+}
+
+/// What happened to one model on one scene.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct ModelTrial {
+    /// The model.
+    pub model: String,
+    /// Id of the task model used (e.g. `screwdriver/tool_use` for a borrowed one).
+    pub model_id: Option<String>,
+    /// Why the planner gave nothing, if it did.
+    pub planning_failure: Option<String>,
+    /// The judge's verdict on the best grasp, if there was one.
+    pub verdict: Option<Verdict>,
+    /// True when the grasp lifts and holds.
+    pub stable: bool,
+    /// Task suitability of the grasp (task → suitable), filled for stable grasps.
+    pub suits: BTreeMap<String, bool>,
+    /// Why each task's criteria failed.
+    pub suit_reasons: BTreeMap<String, Vec<String>>,
+}
+
+/// One scene and every model's result on it.
+#[derive(Debug, Clone, serde::Serialize)]
+pub struct Trial {
+    /// Class.
+    pub class: String,
+    /// Instance (1–3).
+    pub instance: u32,
+    /// Yaw on the table, radians.
+    pub yaw_rad: f64,
+    /// Uniform scale.
+    pub scale: f64,
+    /// Seed of the scene and the planner.
+    pub seed: u64,
+    /// Keypoints the triangulation could not place.
+    pub missing_keypoints: Vec<String>,
+    /// Per model.
+    pub models: Vec<ModelTrial>,
+}
+
+/// Everything a trial needs that does not change between trials.
+pub struct Bench<'a> {
+    /// Task models and class definitions.
+    pub registry: &'a ModelRegistry,
+    /// The hand.
+    pub gripper: &'a Gripper,
+    /// The arm.
+    pub reach: &'a Reachability,
+    /// Planner settings (the baseline flag is set per model).
+    pub planner: PlannerConfig,
+    /// Judge settings.
+    pub judge: JudgeConfig,
+    /// Render settings.
+    pub render: RenderConfig,
+}
+
+/// 640×360 views with the D415's field of view.
+pub fn eval_render_config() -> RenderConfig {
+    let full = Intrinsics::d415_1280x720();
+    RenderConfig {
+        intrinsics: Intrinsics {
+            width: 640,
+            height: 360,
+            fx: full.fx / 2.0,
+            fy: full.fy / 2.0,
+            cx: 319.5,
+            cy: 179.5,
+        },
+        ..RenderConfig::default()
+    }
+}
+
+/// The spec of trial `index` of a class: instance round robin over 1–3, yaw uniform.
+pub fn trial_spec(class: &str, index: usize, seed: u64, scale: f64) -> SceneSpec {
+    let class_salt = class
+        .bytes()
+        .fold(0u64, |h, b| h.wrapping_mul(131).wrapping_add(b as u64));
+    let mut rng =
+        ChaCha8Rng::seed_from_u64(seed ^ class_salt.rotate_left(17) ^ (index as u64) << 40);
+    SceneSpec {
+        class: class.to_string(),
+        instance: 1 + (index % 3) as u32,
+        seed: rng.random(),
+        yaw_rad: rng.random_range(0.0..std::f64::consts::TAU),
+        scale,
+    }
+}
+
+struct Scorer<'a>(&'a ResolvedModel);
+
+impl TaskScorer for Scorer<'_> {
+    fn model_id(&self) -> String {
+        self.0.model_id()
+    }
+    fn model_version(&self) -> u64 {
+        self.0.version()
+    }
+    fn required_keypoints(&self) -> Vec<String> {
+        self.0.required_keypoints()
+    }
+    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String> {
+        self.0.score(points, keypoints).map_err(|e| e.to_string())
+    }
+}
+
+/// A rendered, perceived scene.
+pub struct Perceived {
+    /// The scene with its ground truth.
+    pub scene: Scene,
+    /// What the robot recovered.
+    pub perception: Perception,
+}
+
+impl Bench<'_> {
+    /// Renders and perceives a scene.
+    pub fn perceive(&self, spec: &SceneSpec) -> Result<Perceived, EvalError> {
+        let scene = render_scene(spec, &self.render)?;
+        let class: &ClassDef = self
+            .registry
+            .class(&spec.class)
+            .map_err(|e| EvalError::Model(e.to_string()))?;
+        let perception = perceive_frames(
+            &scene.capture.frames,
+            &FusionConfig::default(),
+            class,
+            &Keypoints3d::new(),
+            &ExtractConfig {
+                seed: spec.seed,
+                ..ExtractConfig::default()
+            },
+        )
+        .map_err(|e| EvalError::Perception(e.to_string()))?;
+        Ok(Perceived { scene, perception })
+    }
+
+    /// Runs every model in `models` on one scene; `tasks` are the criteria checked on
+    /// stable grasps.
+    pub fn run_trial(
+        &self,
+        spec: &SceneSpec,
+        models: &[ModelKind],
+        tasks: &[&str],
+    ) -> Result<Trial, EvalError> {
+        let perceived = self.perceive(spec)?;
+        let object = &perceived.scene.object;
+        let table = perceived
+            .scene
+            .capture
+            .table
+            .unwrap_or_else(Plane::table_z0);
+        let judge = Judge::new(object, &table, self.gripper, self.judge.clone())?;
+        let mut results = Vec::new();
+        for kind in models {
+            let resolved = match kind {
+                ModelKind::Baseline => None,
+                ModelKind::Task(task) => Some(
+                    self.registry
+                        .resolve(&spec.class, task)
+                        .map_err(|e| EvalError::Model(e.to_string()))?,
+                ),
+            };
+            let scorer = resolved.as_ref().map(Scorer);
+            let config = PlannerConfig {
+                baseline: resolved.is_none(),
+                seed: spec.seed,
+                ..self.planner.clone()
+            };
+            let mut trial = ModelTrial {
+                model: kind.label(),
+                model_id: resolved.as_ref().map(|r| r.model_id()),
+                planning_failure: None,
+                verdict: None,
+                stable: false,
+                suits: BTreeMap::new(),
+                suit_reasons: BTreeMap::new(),
+            };
+            let report = plan(
+                &perceived.perception.extraction,
+                &perceived.perception.keypoints,
+                scorer.as_ref().map(|s| s as &dyn TaskScorer),
+                &table,
+                self.gripper,
+                self.reach,
+                &config,
+            );
+            let best = match report {
+                Err(e) => {
+                    trial.planning_failure = Some(e.to_string());
+                    None
+                }
+                Ok(r) => match r.output.grasps.first() {
+                    None => {
+                        trial.planning_failure =
+                            Some(format!("no grasp (dropped: {:?})", r.output.dropped));
+                        None
+                    }
+                    Some(g) => Some(g.clone()),
+                },
+            };
+            if let Some(g) = best {
+                let verdict = judge.judge(&g.world_from_tcp, g.width_m);
+                trial.stable = verdict.holds();
+                if trial.stable {
+                    for task in tasks {
+                        let s =
+                            suitability(object, task, &verdict, &g.world_from_tcp, self.gripper)?;
+                        trial.suits.insert(task.to_string(), s.suitable);
+                        trial.suit_reasons.insert(task.to_string(), s.reasons);
+                    }
+                }
+                trial.verdict = Some(verdict);
+            }
+            results.push(trial);
+        }
+        Ok(Trial {
+            class: spec.class.clone(),
+            instance: spec.instance,
+            yaw_rad: spec.yaw_rad,
+            scale: spec.scale,
+            seed: spec.seed,
+            missing_keypoints: perceived.perception.keypoints.missing.clone(),
+            models: results,
+        })
+    }
+}
