@@ -38,6 +38,9 @@ pub struct Args {
     /// Model directory.
     #[arg(long, default_value = "models")]
     models: PathBuf,
+    /// Render the views at the D415's full 1280×720 instead of 640×360 (slower).
+    #[arg(long)]
+    full_res: bool,
     /// Gripper file.
     #[arg(long, default_value = "models/grippers/panda_hand.json")]
     gripper: PathBuf,
@@ -75,7 +78,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         reach: &reach,
         planner: PlannerConfig::default(),
         judge: JudgeConfig::default(),
-        render: eval_render_config(),
+        render: if args.full_res {
+            keygrasp::sim::RenderConfig::default()
+        } else {
+            eval_render_config()
+        },
     };
 
     let mut jobs: Vec<(
