@@ -248,3 +248,81 @@ impl Report {
         out
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::eval::protocol::ModelTrial;
+
+    fn trial(class: &str, model: &str, stable: bool, suits: &[(&str, bool)]) -> Trial {
+        Trial {
+            class: class.into(),
+            instance: 1,
+            yaw_rad: 0.0,
+            scale: 1.0,
+            seed: 0,
+            missing_keypoints: vec![],
+            models: vec![ModelTrial {
+                model: model.into(),
+                model_id: None,
+                planning_failure: (!stable).then(|| "no grasp".to_string()),
+                verdict: None,
+                stable,
+                suits: suits.iter().map(|(t, s)| (t.to_string(), *s)).collect(),
+                suit_reasons: BTreeMap::new(),
+            }],
+        }
+    }
+
+    #[test]
+    fn shares_are_of_stable_grasps_and_no_grasp_is_a_failure() {
+        let trials = vec![
+            trial("cup", "pour", true, &[("pour", true), ("handover", false)]),
+            trial("cup", "pour", true, &[("pour", false), ("handover", true)]),
+            trial("cup", "pour", false, &[]),
+            trial("cup", "pour", false, &[]),
+        ];
+        let stats = aggregate(&trials);
+        let s = &stats["pour"];
+        assert_eq!((s.trials, s.stable, s.no_grasp), (4, 2, 2));
+        assert_eq!(s.stability_pct(), 50.0);
+        assert_eq!(s.suit_pct("pour"), 50.0);
+        assert_eq!(s.failures["no_grasp"], 2);
+        let mut table = BTreeMap::new();
+        let mut models = stats.clone();
+        models.insert(
+            "baseline".into(),
+            aggregate(&[trial("cup", "baseline", true, &[("handover", true)])])["baseline"].clone(),
+        );
+        table.insert("cup".to_string(), models);
+        let report = Report {
+            trials_per_model: 4,
+            seed: 0,
+            seconds: 1.0,
+            table,
+            hammer: BTreeMap::new(),
+            sweep: vec![],
+            trials: vec![],
+        };
+        let short = report.shortfalls();
+        assert!(
+            short
+                .iter()
+                .any(|s| s.starts_with("cup/pour: task suitability 50.0 %")),
+            "{short:?}"
+        );
+        assert!(
+            short
+                .iter()
+                .any(|s| s.starts_with("cup/pour: stability 50.0 % vs baseline 100.0 %")),
+            "{short:?}"
+        );
+        assert!(
+            short.iter().any(|s| s == "cup/handover: not run"),
+            "{short:?}"
+        );
+        assert!(report
+            .markdown()
+            .contains("| cup | 100.0 (80.0) | 100.0 (83.3)"));
+    }
+}
