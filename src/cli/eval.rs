@@ -46,6 +46,9 @@ pub struct Args {
     gripper: PathBuf,
 }
 
+/// (class, task, variable, value × 1000) of a sweep point.
+type SweepKey = (String, String, &'static str, i64);
+
 /// Which table a job's trial belongs to.
 #[derive(Clone)]
 enum Bucket {
@@ -176,8 +179,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 
     let mut table: BTreeMap<String, Vec<Trial>> = BTreeMap::new();
     let mut hammer = Vec::new();
-    let mut sweep: BTreeMap<(String, String, &'static str, i64), (f64, Vec<Trial>)> =
-        BTreeMap::new();
+    let mut sweep: BTreeMap<SweepKey, (f64, Vec<Trial>)> = BTreeMap::new();
     for ((spec, _, _, bucket), result) in jobs.iter().zip(results) {
         let trial = result.map_err(|e| anyhow::anyhow!("trial failed to run: {e}"))?;
         match bucket {
