@@ -202,9 +202,8 @@ mod tests {
         let robot = mini();
         let q = [0.3, -0.4, 0.5, 0.2, -0.7, 0.9, 0.1];
         let mut current = Isometry3::identity();
-        for i in 0..DOF {
-            current =
-                current * robot.offsets[i] * UnitQuaternion::from_axis_angle(&robot.axes[i], q[i]);
+        for ((offset, axis), angle_rad) in robot.offsets.iter().zip(&robot.axes).zip(q) {
+            current = current * offset * UnitQuaternion::from_axis_angle(axis, angle_rad);
         }
         let expected = current * robot.last_from_flange_rigid.to_isometry();
         let got = robot.fk_flange(&q);
