@@ -27,10 +27,12 @@ pub fn parse_grpc_timeout(value: &str) -> Option<Duration> {
     })
 }
 
-/// The budget we give ourselves: the client's timeout less 5 % (at most 20 ms), so our
-/// DEADLINE_EXCEEDED reaches the client before tonic's CANCELLED.
+/// The budget we give ourselves: the client's timeout less half of it (at most 50 ms), so
+/// our DEADLINE_EXCEEDED reaches the client before tonic's CANCELLED. tonic's timer starts
+/// when the request arrives, ours only once the handler runs; on a loaded machine that gap
+/// was seen to exceed a 1 ms margin, so the margin is generous for short deadlines.
 pub fn budget(client_timeout: Duration) -> Duration {
-    let margin = (client_timeout / 20).min(Duration::from_millis(20));
+    let margin = (client_timeout / 2).min(Duration::from_millis(50));
     client_timeout.saturating_sub(margin)
 }
 
@@ -55,8 +57,8 @@ mod tests {
         assert_eq!(parse_grpc_timeout("m"), None);
         assert_eq!(
             budget(Duration::from_millis(100)),
-            Duration::from_millis(95)
+            Duration::from_millis(50)
         );
-        assert_eq!(budget(Duration::from_secs(10)), Duration::from_millis(9980));
+        assert_eq!(budget(Duration::from_secs(10)), Duration::from_millis(9950));
     }
 }
