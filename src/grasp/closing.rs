@@ -1,29 +1,17 @@
-//! Candidate poses and finger closing (sec. III-D).
-//!
-//! A candidate starts from a sampled surface point `p` with outward normal `n`: the +y finger
-//! is placed against `p` opposing n, the hand above the object in the plane of n and the
-//! world's up vector, then rotated by the candidate's angle about the closing axis. When n is
-//! within `level_within_rad` (the friction cone's half-angle) of horizontal, the closing axis
-//! is n levelled and the approach straight down; otherwise the closing axis is n itself and
-//! the approach the downward direction in that plane perpendicular to it. Levelling matters
-//! on real reconstructions: the underside of an object on a table is never observed, so a
-//! ray along a slightly upward normal enters the object through the hole and finds no
-//! second contact. Closing moves
-//! both pads inward along y from the full opening until each touches the reconstructed mesh.
+//! Finger closing (sec. III-D): both pads move inward along the TCP's y axis from the full
+//! opening until each touches the mesh (the table-completed reconstruction, see
+//! `support`). Pad rays that meet a surface from behind tell an object wider than the
+//! opening from an open mesh.
 
 use super::gripper::Gripper;
-use crate::geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
-use nalgebra::{Matrix3, Rotation3, Translation3, Unit};
+use crate::geometry::{Isometry3, Point3, Vector3};
+use nalgebra::Translation3;
 use parry3d_f64::query::Ray;
 use parry3d_f64::shape::{CompositeShapeRef, TriMesh as ParryMesh};
 
 /// Smallest gap between the pads that still counts as a second contact, metres. Below it the
 /// second "contact" is the first surface seen from behind through an open mesh.
 const MIN_CONTACT_GAP_M: f64 = 0.002;
-
-/// When the normal is within this angle of vertical (sin of ~10°), the plane of the normal
-/// and up is ill-defined and the approach falls back to the given horizontal direction.
-const VERTICAL_NORMAL_SIN: f64 = 0.17;
 
 /// Why closing failed.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
@@ -49,82 +37,29 @@ pub struct ClosedGrasp {
     pub opening_m: f64,
     /// Contact points of the +y and −y fingers, world frame.
     pub contact_points: [Point3; 2],
+    /// The mesh triangles the contacts are on, same order.
+    pub contact_triangles: [u32; 2],
 }
 
-/// Rotation whose columns are the TCP axes x = y × z, y, z.
-fn frame(y: &Vector3, z: &Vector3) -> UnitQuaternion {
-    let x = y.cross(z);
-    UnitQuaternion::from_rotation_matrix(&Rotation3::from_matrix_unchecked(Matrix3::from_columns(
-        &[x, *y, *z],
-    )))
-}
-
-/// How candidate hands are oriented (see the module header).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct ApproachRule {
-    /// The world's up vector (the robot base's z axis).
-    pub up: Vector3,
-    /// Approach used when the normal is near vertical, e.g. from the robot to the object.
-    pub fallback_approach: Vector3,
-    /// Normals within this angle of horizontal get a level closing axis, radians.
-    pub level_within_rad: f64,
-}
-
-/// The pose of a candidate before closing: TCP axes from the normal and `rule`, turned by
-/// `rotation_rad` about the closing axis; origin midway between `point` and the first
-/// surface the −y pad meets coming from the full opening.
-pub fn candidate_pose(
-    point: &Point3,
-    normal: &Vector3,
-    rotation_rad: f64,
-    rule: &ApproachRule,
+/// Width of the object along `y` at `point`, metres: the distance from `point` back to the
+/// first outside surface a finger moving along +y from the full opening (`travel_m` behind
+/// `point`) meets.
+pub(crate) fn first_front_hit_width(
     mesh: &ParryMesh,
-    gripper: &Gripper,
-) -> Result<Isometry3, CloseFailure> {
-    let (fallback_approach, level_within_rad) = (&rule.fallback_approach, rule.level_within_rad);
-    let n = normal.try_normalize(1e-12).ok_or(CloseFailure::NoContact)?;
-    let up = rule.up.try_normalize(1e-12).unwrap_or(Vector3::z());
-    let horizontal = n - up * up.dot(&n);
-    let tilt_rad = up.dot(&n).clamp(-1.0, 1.0).asin().abs();
-    let (y, z0) = if tilt_rad < level_within_rad && horizontal.norm() > 1e-6 {
-        // Level closing axis, hand straight down: still in the plane of n and up, the pad
-        // within the friction cone of n, and the far pad closes at the same height, where
-        // a tabletop object's unobserved underside cannot swallow the ray.
-        (horizontal.normalize(), -up)
-    } else {
-        let down_in_plane = -(up - n * up.dot(&n));
-        let z0 = if down_in_plane.norm() > VERTICAL_NORMAL_SIN {
-            down_in_plane.normalize()
-        } else {
-            let f = fallback_approach - n * fallback_approach.dot(&n);
-            f.try_normalize(1e-6).unwrap_or_else(|| {
-                n.cross(&Vector3::x())
-                    .try_normalize(1e-6)
-                    .unwrap_or(Vector3::z())
-            })
-        };
-        (n, z0)
-    };
-    let z = Rotation3::from_axis_angle(&Unit::new_unchecked(y), rotation_rad) * z0;
-    let rotation = frame(&y, &z);
-
-    let travel_m = gripper.opening_max_m;
+    point: &Point3,
+    y: &Vector3,
+    travel_m: f64,
+) -> Result<f64, CloseFailure> {
     let start = point - y * travel_m;
     // Cast past `point` so that a pad starting inside the object (object wider than the
     // travel) is recognised: it meets the surface at `point` from behind.
-    let hit = first_hit(mesh, &start, &y, travel_m + MIN_CONTACT_GAP_M);
-    let width_m = match hit {
-        Some(Hit { toi_m, front: true }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => {
-            travel_m - toi_m
-        }
-        Some(Hit { front: false, .. }) => return Err(inside_or_open(mesh, &start, &y)),
-        _ => return Err(CloseFailure::NoContact),
-    };
-    let origin = point - y * (width_m / 2.0);
-    Ok(Isometry3::from_parts(
-        Translation3::from(origin.coords),
-        rotation,
-    ))
+    match first_hit(mesh, &start, y, travel_m + MIN_CONTACT_GAP_M) {
+        Some(Hit {
+            toi_m, front: true, ..
+        }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => Ok(travel_m - toi_m),
+        Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, &start, y)),
+        _ => Err(CloseFailure::NoContact),
+    }
 }
 
 /// How far back a ray looks to tell "the pad starts inside the object" from "the mesh is
@@ -145,6 +80,7 @@ fn inside_or_open(mesh: &ParryMesh, origin: &Point3, dir: &Vector3) -> CloseFail
 #[derive(Debug, Clone, Copy)]
 struct Hit {
     toi_m: f64,
+    triangle: u32,
     /// True when the ray met the outside of the surface (triangle normal against the ray).
     front: bool,
 }
@@ -163,11 +99,19 @@ fn first_hit(mesh: &ParryMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> Op
         .unwrap_or(true);
     Some(Hit {
         toi_m: hit.time_of_impact,
+        triangle,
         front,
     })
 }
 
-/// Earliest hit over the pad rays of one finger: (toi, contact point), or why there is none.
+/// How much deeper than the first touch another pad ray may touch and still be part of the
+/// contact (the pad's rubber), metres.
+const PAD_COMPLIANCE_M: f64 = 0.001;
+
+/// Earliest hit over the pad rays of one finger: (toi, contact point, triangle), or why
+/// there is none. Triangles from `observed_triangles` on are the table completion's walls;
+/// when the first touch is on a wall but an observed triangle is touched within the pad's
+/// compliance, the contact is reported there (the pad rests on what was seen too).
 fn pad_hit(
     mesh: &ParryMesh,
     world_from_tcp: &Isometry3,
@@ -175,22 +119,34 @@ fn pad_hit(
     dir_tcp: &Vector3,
     max_m: f64,
     gripper: &Gripper,
-) -> Result<(f64, Point3), CloseFailure> {
+    observed_triangles: usize,
+) -> Result<(f64, Point3, u32), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
-    let mut best: Option<(f64, Point3, Point3, bool)> = None;
-    for (dx, dz) in gripper.pad_ray_offsets() {
-        let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
-        if let Some(hit) = first_hit(mesh, &origin, &dir, max_m) {
-            if best.is_none_or(|(t, ..)| hit.toi_m < t) {
-                best = Some((hit.toi_m, origin + dir * hit.toi_m, origin, hit.front));
-            }
-        }
+    let hits: Vec<(Point3, Hit)> = gripper
+        .pad_ray_offsets()
+        .iter()
+        .filter_map(|&(dx, dz)| {
+            let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
+            first_hit(mesh, &origin, &dir, max_m).map(|hit| (origin, hit))
+        })
+        .collect();
+    let Some(&(origin, first)) = hits.iter().min_by(|a, b| a.1.toi_m.total_cmp(&b.1.toi_m)) else {
+        return Err(CloseFailure::NoContact);
+    };
+    if !first.front {
+        return Err(inside_or_open(mesh, &origin, &dir));
     }
-    match best {
-        None => Err(CloseFailure::NoContact),
-        Some((toi_m, point, _, true)) => Ok((toi_m, point)),
-        Some((_, _, origin, false)) => Err(inside_or_open(mesh, &origin, &dir)),
-    }
+    let observed = |h: &Hit| (h.triangle as usize) < observed_triangles;
+    let (at_origin, at) = if observed(&first) {
+        (origin, first)
+    } else {
+        hits.iter()
+            .filter(|(_, h)| h.front && observed(h) && h.toi_m <= first.toi_m + PAD_COMPLIANCE_M)
+            .min_by(|a, b| a.1.toi_m.total_cmp(&b.1.toi_m))
+            .copied()
+            .unwrap_or((origin, first))
+    };
+    Ok((first.toi_m, at_origin + dir * at.toi_m, at.triangle))
 }
 
 /// Closes both pads from the full opening at `world_from_tcp` until they touch `mesh`, and
@@ -202,23 +158,26 @@ pub fn close_fingers(
     gripper: &Gripper,
     clearance_m: f64,
     min_clearance_m: f64,
+    observed_triangles: usize,
 ) -> Result<ClosedGrasp, CloseFailure> {
     let full_m = gripper.opening_max_m;
-    let (t_plus, c_plus) = pad_hit(
+    let (t_plus, c_plus, tri_plus) = pad_hit(
         mesh,
         world_from_tcp,
         full_m / 2.0,
         &-Vector3::y(),
         full_m,
         gripper,
+        observed_triangles,
     )?;
-    let (t_minus, c_minus) = pad_hit(
+    let (t_minus, c_minus, tri_minus) = pad_hit(
         mesh,
         world_from_tcp,
         -full_m / 2.0,
         &Vector3::y(),
         full_m - t_plus - MIN_CONTACT_GAP_M,
         gripper,
+        observed_triangles,
     )?;
     let contact_width_m = full_m - t_plus - t_minus;
     if contact_width_m < gripper.opening_min_m {
@@ -240,5 +199,6 @@ pub fn close_fingers(
         contact_width_m,
         opening_m: (contact_width_m + 2.0 * clearance_m).min(full_m),
         contact_points: [c_plus, c_minus],
+        contact_triangles: [tri_plus, tri_minus],
     })
 }

@@ -26,24 +26,26 @@
 //!   if the arm reaches it and a pre-grasp pose 10 cm back along the approach axis.
 
 pub mod analytic;
+mod candidates;
 mod closing;
 mod criteria;
 mod gripper;
 mod hand;
 mod json;
-mod nearest;
 mod optimise;
 mod planner;
 mod sampling;
+mod support;
 
-pub use closing::{candidate_pose, close_fingers, ApproachRule, CloseFailure, ClosedGrasp};
+pub use candidates::{advanced, candidate_start, closing_axis, ClosingAxis};
+pub use closing::{close_fingers, CloseFailure, ClosedGrasp};
 pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;
 pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
-pub use nearest::NearestPoints;
 pub use planner::{plan, ArmReach, DropReason, PlannerConfig, DEFAULT_WEIGHTS};
 pub use sampling::sample_without_replacement;
+pub use support::complete_to_table;
 
 use crate::geometry::{Isometry3, Point3, Vector3};
 use std::collections::BTreeMap;

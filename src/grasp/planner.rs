@@ -1,14 +1,16 @@
 //! `plan`: sampling (∝ T_i, or uniform for the baseline), 135 candidates, closing, collision,
 //! scoring (eq. 2–5), reachability, and local optimisation of the best (sec. III-D).
 
-use super::closing::{candidate_pose, close_fingers, ApproachRule, CloseFailure};
+use super::candidates::{advanced, candidate_start, closing_axis};
+use super::closing::{close_fingers, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
 use super::hand::HandGeometry;
-use super::nearest::NearestPoints;
 use super::optimise::optimise;
 use super::sampling::sample_without_replacement;
+use super::support::complete_to_table;
 use super::{Contact, Grasp, GraspError, PlanOutput, Score};
+use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use parry3d_f64::shape::TriMesh as ParryMesh;
 use rayon::prelude::*;
@@ -26,7 +28,8 @@ pub trait ArmReach: Sync {
     fn reach_with_pregrasp(&self, world_from_tcp: &Isometry3, retreat_m: f64) -> Option<[f64; 7]>;
 }
 
-/// Why a candidate was dropped.
+/// Why a candidate was dropped, in the order of the checks: a candidate tried at several
+/// depths reports the furthest check any depth reached.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
 pub enum DropReason {
     /// The second finger made no contact.
@@ -37,10 +40,13 @@ pub enum DropReason {
     TooNarrow,
     /// The hand at the pre-closing opening goes below the table plane.
     TableCollision,
-    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
-    ObjectCollision,
+    /// A finger touches the reconstruction where nothing was observed: a wall of the
+    /// table-supported completion of the underside.
+    UnobservedContact,
     /// A contact is outside the friction cone (P1 = 0).
     FrictionCone,
+    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
+    ObjectCollision,
     /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
     Unreachable,
 }
@@ -53,6 +59,7 @@ impl DropReason {
             DropReason::TooWide => "too_wide",
             DropReason::TooNarrow => "too_narrow",
             DropReason::TableCollision => "table_collision",
+            DropReason::UnobservedContact => "unobserved_contact",
             DropReason::ObjectCollision => "object_collision",
             DropReason::FrictionCone => "friction_cone",
             DropReason::Unreachable => "unreachable",
@@ -101,6 +108,10 @@ pub struct PlannerConfig {
     pub table_clearance_m: f64,
     /// Pre-grasp retreat along −z of the TCP, metres (0.10).
     pub pregrasp_retreat_m: f64,
+    /// Spacing of the depths each candidate is tried at along its approach, metres.
+    pub depth_step_m: f64,
+    /// Deepest advance beyond the sampled point, metres (0 = the paper's single depth).
+    pub max_depth_m: f64,
     /// Seed of the sampler.
     pub seed: u64,
 }
@@ -122,6 +133,8 @@ impl Default for PlannerConfig {
             min_clearance_m: 0.001,
             table_clearance_m: 0.002,
             pregrasp_retreat_m: 0.10,
+            depth_step_m: 0.003,
+            max_depth_m: 0.03,
             seed: 0,
         }
     }
@@ -158,9 +171,14 @@ impl PlannerConfig {
             self.table_clearance_m,
             self.pregrasp_retreat_m,
             self.optimise_rotation_deg,
+            self.depth_step_m,
+            self.max_depth_m,
         ];
         if lengths.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
             return bad("steps, clearances and the retreat must be finite and non-negative");
+        }
+        if self.max_depth_m > 0.0 && self.depth_step_m <= 0.0 {
+            return bad("depth_step_m must be positive when max_depth_m is");
         }
         let weights = Weights::new(self.weights)?;
         if self.baseline {
@@ -175,8 +193,11 @@ impl PlannerConfig {
 struct Context<'a> {
     surface: &'a Surface,
     scores: Option<&'a [f64]>,
-    nearest: NearestPoints,
+    index: PointIndex,
+    /// The reconstruction completed down to the table (see `support`).
     mesh: ParryMesh,
+    /// Triangles of `mesh` below this index are the reconstruction's; the rest are walls.
+    observed_triangles: usize,
     gripper: &'a Gripper,
     hand: HandGeometry,
     table: &'a Plane,
@@ -185,9 +206,20 @@ struct Context<'a> {
     weights: Weights,
 }
 
+/// Radius of the patch whose mean normal is a contact's normal, as a fraction of the pad's
+/// larger side (see `Context::pad_normal`).
+const PAD_FOOTPRINT: f64 = 0.25;
+
+/// A pose that passed the cheap checks and has been scored; collision and reach are left.
+struct Scored {
+    grasp: Grasp,
+    opening_m: f64,
+}
+
 impl Context<'_> {
-    /// Close, check and score a pose; the same path for candidates and optimiser moves.
-    fn evaluate(&self, pose: &Isometry3) -> Result<Grasp, DropReason> {
+    /// Close, check the table, look up the contacts and score: everything but the object
+    /// collision and the arm, which cost the most.
+    fn score(&self, pose: &Isometry3) -> Result<Scored, DropReason> {
         let cfg = self.config;
         let closed = close_fingers(
             pose,
@@ -195,6 +227,7 @@ impl Context<'_> {
             self.gripper,
             cfg.approach_clearance_m,
             cfg.min_clearance_m,
+            self.observed_triangles,
         )?;
         let tcp = closed.world_from_tcp;
         if self
@@ -204,17 +237,23 @@ impl Context<'_> {
         {
             return Err(DropReason::TableCollision);
         }
-        if self.hand.hits_mesh(&tcp, closed.opening_m, &self.mesh) {
-            return Err(DropReason::ObjectCollision);
-        }
         let y = tcp.rotation * Vector3::y();
         let mut contacts = Vec::with_capacity(2);
         let mut angles = Vec::with_capacity(2);
         let mut quality = Vec::with_capacity(2);
         let mut task = Vec::with_capacity(2);
+        if closed
+            .contact_triangles
+            .iter()
+            .any(|&t| t as usize >= self.observed_triangles)
+        {
+            return Err(DropReason::UnobservedContact);
+        }
         for (point, push) in closed.contact_points.iter().zip([-y, y]) {
-            let (i, _) = self.nearest.nearest(point).ok_or(DropReason::NoContact)?;
-            let normal = self.surface.normals[i];
+            let (i, _) = self.index.nearest(point).ok_or(DropReason::NoContact)?;
+            let normal = self
+                .pad_normal(point, &push)
+                .unwrap_or(self.surface.normals[i]);
             contacts.push(Contact {
                 point: *point,
                 normal,
@@ -231,22 +270,101 @@ impl Context<'_> {
         }
         let p2 = p2_surface_quality(&quality, cfg.c_max_m);
         let p3 = if task.is_empty() { 0.0 } else { p3_task(&task) };
-        let joints = self
-            .reach
-            .reach_with_pregrasp(&tcp, cfg.pregrasp_retreat_m)
-            .ok_or(DropReason::Unreachable)?;
-        Ok(Grasp {
-            world_from_tcp: tcp,
-            width_m: closed.opening_m,
-            contacts,
-            score: Score {
-                total: self.weights.total(p1, p2, p3),
-                p1,
-                p2,
-                p3,
+        Ok(Scored {
+            grasp: Grasp {
+                world_from_tcp: tcp,
+                width_m: closed.opening_m,
+                contacts,
+                score: Score {
+                    total: self.weights.total(p1, p2, p3),
+                    p1,
+                    p2,
+                    p3,
+                },
+                joints: [0.0; 7],
             },
-            joints,
+            opening_m: closed.opening_m,
         })
+    }
+
+    /// The normal a finger pad feels at `contact` when pushing along `push`: the mean normal
+    /// of the recovered points within [`PAD_FOOTPRINT`] of the pad's size that face the pad.
+    /// One recovered normal carries the noise of a single pSDF cell (a median error near 20°
+    /// on a cup seen at 55–70° incidence); the mean over the footprint is within the
+    /// friction cone's half-angle where the surface is. The whole pad would be too wide: on
+    /// a 12 mm handle it spans the curve up to where the observed surface ends, and tilts
+    /// the mean towards the cameras. Points on the far side of a thin wall face away and
+    /// are left out.
+    fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
+        let radius_m = PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m);
+        let sum = self
+            .index
+            .within(contact, radius_m)
+            .iter()
+            .map(|&(j, _)| self.surface.normals[j])
+            .filter(|n| n.dot(push) < 0.0)
+            .fold(Vector3::zeros(), |acc, n| acc + n);
+        sum.try_normalize(1e-9)
+    }
+
+    /// The expensive checks of a scored pose: the hand against the object, then the arm.
+    fn finish(&self, scored: Scored) -> Result<Grasp, DropReason> {
+        let mut grasp = scored.grasp;
+        if self
+            .hand
+            .hits_mesh(&grasp.world_from_tcp, scored.opening_m, &self.mesh)
+        {
+            return Err(DropReason::ObjectCollision);
+        }
+        grasp.joints = self
+            .reach
+            .reach_with_pregrasp(&grasp.world_from_tcp, self.config.pregrasp_retreat_m)
+            .ok_or(DropReason::Unreachable)?;
+        Ok(grasp)
+    }
+
+    /// How far `start` may advance along its approach before a hand box comes within the
+    /// table clearance (capped by `max_depth_m`; negative when it must back off). The closing axis is level, so the opening
+    /// does not change the boxes' heights; the full opening stands for any.
+    fn depth_limit_m(&self, start: &Isometry3) -> f64 {
+        let cfg = self.config;
+        let clearance_m =
+            self.hand
+                .table_clearance_m(start, self.gripper.opening_max_m, self.table);
+        let descent_per_m = -(start.rotation * Vector3::z()).dot(&self.table.normal);
+        if descent_per_m <= 1e-6 {
+            return cfg.max_depth_m;
+        }
+        // A hair above the clearance so that the deepest pose passes the table check.
+        let room_m = clearance_m - cfg.table_clearance_m - 1e-4;
+        (room_m / descent_per_m).min(cfg.max_depth_m)
+    }
+
+    /// Close, check and score a pose: the path of optimiser moves.
+    fn evaluate(&self, pose: &Isometry3) -> Result<Grasp, DropReason> {
+        self.finish(self.score(pose)?)
+    }
+
+    /// The best grasp among a candidate's depths: all are scored, then the expensive checks
+    /// run best-first until one passes. On failure, the furthest check any depth reached.
+    fn best_of(&self, poses: &[Isometry3]) -> Result<Grasp, DropReason> {
+        let mut furthest = DropReason::NoContact;
+        let mut scored = Vec::with_capacity(poses.len());
+        for pose in poses {
+            match self.score(pose) {
+                Ok(s) => scored.push(s),
+                Err(reason) => furthest = furthest.max(reason),
+            }
+        }
+        // Stable: equal scores keep the shallower depth first.
+        scored.sort_by(|a, b| b.grasp.score.total.total_cmp(&a.grasp.score.total));
+        for s in scored {
+            match self.finish(s) {
+                Ok(g) => return Ok(g),
+                Err(reason) => furthest = furthest.max(reason),
+            }
+        }
+        Err(furthest)
     }
 }
 
@@ -296,7 +414,6 @@ pub fn plan(
             "task-guided planning needs task scores T_i (or use the baseline)".into(),
         ));
     }
-    let parry_mesh = mesh.to_parry()?;
 
     // Sampling: ∝ T_i, or uniform for the baseline.
     let t_sample = Instant::now();
@@ -312,24 +429,13 @@ pub fn plan(
     }
     let sampling_ms = ms(t_sample);
 
-    let base = reach.world_from_base();
-    let up = base.rotation * Vector3::z();
-    let centroid = surface
-        .points
-        .iter()
-        .fold(Vector3::zeros(), |acc, p| acc + p.coords)
-        / surface.len() as f64;
-    let toward_object = Point3::from(centroid) - Point3::from(base.translation.vector);
-    let rule = ApproachRule {
-        up,
-        fallback_approach: toward_object,
-        level_within_rad: config.friction_cone_rad / 2.0,
-    };
+    let up = reach.world_from_base().rotation * Vector3::z();
     let ctx = Context {
         surface,
         scores: task_scores,
-        nearest: NearestPoints::new(&surface.points, 0.004),
-        mesh: parry_mesh,
+        index: PointIndex::new(&surface.points),
+        mesh: complete_to_table(mesh, table).to_parry()?,
+        observed_triangles: mesh.triangles.len(),
         gripper,
         hand: HandGeometry::new(gripper),
         table,
@@ -352,15 +458,18 @@ pub fn plan(
     let results: Vec<Result<Grasp, DropReason>> = jobs
         .par_iter()
         .map(|&(i, rotation_rad)| {
-            let pose = candidate_pose(
-                &surface.points[i],
-                &surface.normals[i],
-                rotation_rad,
-                &rule,
-                &ctx.mesh,
-                gripper,
-            )?;
-            ctx.evaluate(&pose)
+            let point = &surface.points[i];
+            let normal = ctx
+                .pad_normal(point, &-surface.normals[i])
+                .unwrap_or(surface.normals[i]);
+            let axis = closing_axis(point, &normal, &up, &ctx.index, &surface.points)
+                .ok_or(DropReason::NoContact)?;
+            let start = candidate_start(point, &axis, rotation_rad, &up, &ctx.mesh, gripper)?;
+            ctx.best_of(&advanced(
+                &start,
+                config.depth_step_m,
+                ctx.depth_limit_m(&start),
+            ))
         })
         .collect();
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();

@@ -30,8 +30,12 @@ use super::SimObject;
 
 /// Distance from the look-at target to each of the four cameras, metres.
 pub const VIEW_DISTANCE_M: f64 = 0.45;
-/// Elevation of the four cameras above the target's horizontal plane, radians.
-pub const VIEW_ELEVATION_RAD: f64 = 55.0 * std::f64::consts::PI / 180.0;
+/// Elevation of the four cameras above the target's horizontal plane, radians. The paper's
+/// "four predefined poses" are not given; at 55° the sides of a lying handle and of a cup
+/// were seen at 55–70° incidence, where eq. 9 makes the depth several millimetres noisy and
+/// the fused surface stopped above the handle's widest line, so no finger had an observed
+/// surface to close on. At 35° the sides are seen at about 35–55°.
+pub const VIEW_ELEVATION_RAD: f64 = 35.0 * std::f64::consts::PI / 180.0;
 /// Rays longer than this see nothing (the D415's useful range), metres.
 const MAX_RANGE_M: f64 = 3.0;
 const OCCLUSION_SLACK_M: f64 = 0.015;
