@@ -1,7 +1,7 @@
 //! Task-specific grasps on unseen instances (sim instances 1–3) with the shipped task models:
 //! the chosen grasp's contacts are judged by the ground-truth part label of the nearest true
 //! triangle. Surfaces are sampled on the true meshes with the true keypoints, as the task
-//! model tests do in CI (see the report for the state on fused reconstructions).
+//! model tests do; `tests/planner_fused.rs` plans on fused reconstructions.
 
 use keygrasp::geometry::{Isometry3, Plane, Point3, Vector3};
 use keygrasp::grasp::analytic::sampled_surface;
