@@ -18,10 +18,10 @@
 
 use super::closing::{first_front_hit_width, CloseFailure};
 use super::gripper::Gripper;
+use super::support::ClosingMesh;
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
 use nalgebra::{Matrix2, Matrix3, Rotation3, Translation3, Unit};
-use parry3d_f64::shape::TriMesh as ParryMesh;
 
 /// Normals steeper than this above (or below) horizontal take the footprint's minor axis as
 /// their closing axis, radians (60°).
@@ -131,7 +131,7 @@ pub fn candidate_start(
     axis: &ClosingAxis,
     rotation_rad: f64,
     up: &Vector3,
-    mesh: &ParryMesh,
+    mesh: &ClosingMesh,
     gripper: &Gripper,
 ) -> Result<Isometry3, CloseFailure> {
     let y = axis.y;

@@ -4,10 +4,11 @@
 //! opening from an open mesh.
 
 use super::gripper::Gripper;
+use super::support::ClosingMesh;
 use crate::geometry::{Isometry3, Point3, Vector3};
 use nalgebra::Translation3;
 use parry3d_f64::query::Ray;
-use parry3d_f64::shape::{CompositeShapeRef, TriMesh as ParryMesh};
+use parry3d_f64::shape::CompositeShapeRef;
 
 /// Smallest gap between the pads that still counts as a second contact, metres. Below it the
 /// second "contact" is the first surface seen from behind through an open mesh.
@@ -37,15 +38,16 @@ pub struct ClosedGrasp {
     pub opening_m: f64,
     /// Contact points of the +y and −y fingers, world frame.
     pub contact_points: [Point3; 2],
-    /// The mesh triangles the contacts are on, same order.
-    pub contact_triangles: [u32; 2],
+    /// Whether each contact is on observed surface (not a wall of the table completion),
+    /// same order.
+    pub contacts_observed: [bool; 2],
 }
 
 /// Width of the object along `y` at `point`, metres: the distance from `point` back to the
 /// first outside surface a finger moving along +y from the full opening (`travel_m` behind
 /// `point`) meets.
 pub(crate) fn first_front_hit_width(
-    mesh: &ParryMesh,
+    mesh: &ClosingMesh,
     point: &Point3,
     y: &Vector3,
     travel_m: f64,
@@ -70,7 +72,7 @@ const INSIDE_PROBE_M: f64 = 0.5;
 /// also leaves through a surface from behind, `origin` is inside the object: the object is
 /// wider than the travel. Otherwise the mesh is open there (an unobserved side) and the pad
 /// simply found no contact.
-fn inside_or_open(mesh: &ParryMesh, origin: &Point3, dir: &Vector3) -> CloseFailure {
+fn inside_or_open(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3) -> CloseFailure {
     match first_hit(mesh, origin, &-dir, INSIDE_PROBE_M) {
         Some(Hit { front: false, .. }) => CloseFailure::TooWide,
         _ => CloseFailure::NoContact,
@@ -80,47 +82,51 @@ fn inside_or_open(mesh: &ParryMesh, origin: &Point3, dir: &Vector3) -> CloseFail
 #[derive(Debug, Clone, Copy)]
 struct Hit {
     toi_m: f64,
-    triangle: u32,
+    /// True when the ray met a wall of the table completion, not the observed mesh.
+    on_wall: bool,
     /// True when the ray met the outside of the surface (triangle normal against the ray).
     front: bool,
 }
 
-fn first_hit(mesh: &ParryMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> Option<Hit> {
+fn first_hit(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> Option<Hit> {
     if max_m <= 0.0 {
         return None;
     }
     let ray = Ray::new(*origin, *dir);
-    let (triangle, hit) =
-        CompositeShapeRef(mesh).cast_local_ray_and_get_normal(&ray, max_m, false)?;
-    let front = mesh
-        .triangle(triangle)
-        .normal()
-        .map(|n| n.dot(dir) < 0.0)
-        .unwrap_or(true);
-    Some(Hit {
-        toi_m: hit.time_of_impact,
-        triangle,
-        front,
-    })
+    mesh.parts()
+        .filter_map(|(part, on_wall)| {
+            let (triangle, hit) =
+                CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, max_m, false)?;
+            let front = part
+                .triangle(triangle)
+                .normal()
+                .map(|n| n.dot(dir) < 0.0)
+                .unwrap_or(true);
+            Some(Hit {
+                toi_m: hit.time_of_impact,
+                on_wall,
+                front,
+            })
+        })
+        .min_by(|a, b| a.toi_m.total_cmp(&b.toi_m))
 }
 
 /// How much deeper than the first touch another pad ray may touch and still be part of the
 /// contact (the pad's rubber), metres.
 const PAD_COMPLIANCE_M: f64 = 0.001;
 
-/// Earliest hit over the pad rays of one finger: (toi, contact point, triangle), or why
-/// there is none. Triangles from `observed_triangles` on are the table completion's walls;
-/// when the first touch is on a wall but an observed triangle is touched within the pad's
-/// compliance, the contact is reported there (the pad rests on what was seen too).
+/// Earliest hit over the pad rays of one finger: (toi, contact point, observed?), or why
+/// there is none. When the first touch is on a wall of the table completion but the observed
+/// mesh is touched within the pad's compliance, the contact is reported there (the pad rests
+/// on what was seen too).
 fn pad_hit(
-    mesh: &ParryMesh,
+    mesh: &ClosingMesh,
     world_from_tcp: &Isometry3,
     pad_y_m: f64,
     dir_tcp: &Vector3,
     max_m: f64,
     gripper: &Gripper,
-    observed_triangles: usize,
-) -> Result<(f64, Point3, u32), CloseFailure> {
+) -> Result<(f64, Point3, bool), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
     let hits: Vec<(Point3, Hit)> = gripper
         .pad_ray_offsets()
@@ -136,7 +142,7 @@ fn pad_hit(
     if !first.front {
         return Err(inside_or_open(mesh, &origin, &dir));
     }
-    let observed = |h: &Hit| (h.triangle as usize) < observed_triangles;
+    let observed = |h: &Hit| !h.on_wall;
     let (at_origin, at) = if observed(&first) {
         (origin, first)
     } else {
@@ -146,7 +152,7 @@ fn pad_hit(
             .copied()
             .unwrap_or((origin, first))
     };
-    Ok((first.toi_m, at_origin + dir * at.toi_m, at.triangle))
+    Ok((first.toi_m, at_origin + dir * at.toi_m, !at.on_wall))
 }
 
 /// Closes both pads from the full opening at `world_from_tcp` until they touch `mesh`, and
@@ -154,30 +160,27 @@ fn pad_hit(
 /// the opening before closing; at least `min_clearance_m` must fit in the opening range.
 pub fn close_fingers(
     world_from_tcp: &Isometry3,
-    mesh: &ParryMesh,
+    mesh: &ClosingMesh,
     gripper: &Gripper,
     clearance_m: f64,
     min_clearance_m: f64,
-    observed_triangles: usize,
 ) -> Result<ClosedGrasp, CloseFailure> {
     let full_m = gripper.opening_max_m;
-    let (t_plus, c_plus, tri_plus) = pad_hit(
+    let (t_plus, c_plus, seen_plus) = pad_hit(
         mesh,
         world_from_tcp,
         full_m / 2.0,
         &-Vector3::y(),
         full_m,
         gripper,
-        observed_triangles,
     )?;
-    let (t_minus, c_minus, tri_minus) = pad_hit(
+    let (t_minus, c_minus, seen_minus) = pad_hit(
         mesh,
         world_from_tcp,
         -full_m / 2.0,
         &Vector3::y(),
         full_m - t_plus - MIN_CONTACT_GAP_M,
         gripper,
-        observed_triangles,
     )?;
     let contact_width_m = full_m - t_plus - t_minus;
     if contact_width_m < gripper.opening_min_m {
@@ -199,6 +202,6 @@ pub fn close_fingers(
         contact_width_m,
         opening_m: (contact_width_m + 2.0 * clearance_m).min(full_m),
         contact_points: [c_plus, c_minus],
-        contact_triangles: [tri_plus, tri_minus],
+        contacts_observed: [seen_plus, seen_minus],
     })
 }

@@ -45,7 +45,7 @@ pub use hand::HandGeometry;
 pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
 pub use planner::{plan, ArmReach, DropReason, PlannerConfig, DEFAULT_WEIGHTS};
 pub use sampling::sample_without_replacement;
-pub use support::complete_to_table;
+pub use support::{table_walls, ClosingMesh};
 
 use crate::geometry::{Isometry3, Point3, Vector3};
 use std::collections::BTreeMap;

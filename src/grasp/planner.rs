@@ -8,11 +8,10 @@ use super::gripper::Gripper;
 use super::hand::HandGeometry;
 use super::optimise::optimise;
 use super::sampling::sample_without_replacement;
-use super::support::complete_to_table;
+use super::support::ClosingMesh;
 use super::{Contact, Grasp, GraspError, PlanOutput, Score};
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
-use parry3d_f64::shape::TriMesh as ParryMesh;
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -194,10 +193,8 @@ struct Context<'a> {
     surface: &'a Surface,
     scores: Option<&'a [f64]>,
     index: PointIndex,
-    /// The reconstruction completed down to the table (see `support`).
-    mesh: ParryMesh,
-    /// Triangles of `mesh` below this index are the reconstruction's; the rest are walls.
-    observed_triangles: usize,
+    /// The reconstruction and its completion down to the table (see `support`).
+    mesh: ClosingMesh,
     gripper: &'a Gripper,
     hand: HandGeometry,
     table: &'a Plane,
@@ -227,7 +224,6 @@ impl Context<'_> {
             self.gripper,
             cfg.approach_clearance_m,
             cfg.min_clearance_m,
-            self.observed_triangles,
         )?;
         let tcp = closed.world_from_tcp;
         if self
@@ -242,11 +238,7 @@ impl Context<'_> {
         let mut angles = Vec::with_capacity(2);
         let mut quality = Vec::with_capacity(2);
         let mut task = Vec::with_capacity(2);
-        if closed
-            .contact_triangles
-            .iter()
-            .any(|&t| t as usize >= self.observed_triangles)
-        {
+        if !closed.contacts_observed.iter().all(|&seen| seen) {
             return Err(DropReason::UnobservedContact);
         }
         for (point, push) in closed.contact_points.iter().zip([-y, y]) {
@@ -310,10 +302,10 @@ impl Context<'_> {
     /// The expensive checks of a scored pose: the hand against the object, then the arm.
     fn finish(&self, scored: Scored) -> Result<Grasp, DropReason> {
         let mut grasp = scored.grasp;
-        if self
-            .hand
-            .hits_mesh(&grasp.world_from_tcp, scored.opening_m, &self.mesh)
-        {
+        if self.mesh.parts().any(|(part, _)| {
+            self.hand
+                .hits_mesh(&grasp.world_from_tcp, scored.opening_m, part)
+        }) {
             return Err(DropReason::ObjectCollision);
         }
         grasp.joints = self
@@ -430,12 +422,12 @@ pub fn plan(
     let sampling_ms = ms(t_sample);
 
     let up = reach.world_from_base().rotation * Vector3::z();
+    let t_setup = Instant::now();
     let ctx = Context {
         surface,
         scores: task_scores,
         index: PointIndex::new(&surface.points),
-        mesh: complete_to_table(mesh, table).to_parry()?,
-        observed_triangles: mesh.triangles.len(),
+        mesh: ClosingMesh::new(mesh, table)?,
         gripper,
         hand: HandGeometry::new(gripper),
         table,
@@ -443,6 +435,8 @@ pub fn plan(
         config,
         weights,
     };
+
+    let setup_ms = ms(t_setup);
 
     // Candidates: every start × every rotation, in a fixed order.
     let t_candidates = Instant::now();
@@ -500,6 +494,8 @@ pub fn plan(
 
     let mut timings_ms = BTreeMap::new();
     timings_ms.insert("sampling".to_string(), sampling_ms);
+    // Completing the mesh to the table, its BVH and the kd-tree of the surface points.
+    timings_ms.insert("setup".to_string(), setup_ms);
     timings_ms.insert("candidates".to_string(), candidates_ms);
     timings_ms.insert("optimisation".to_string(), optimise_ms);
     timings_ms.insert("total".to_string(), ms(t_start));

@@ -15,45 +15,93 @@
 //! body and catch the finger first. Contacts on a wall are not observed data: the planner
 //! rejects them.
 
-use crate::geometry::{Plane, Point3, TriMesh};
-use parry3d_f64::query::Ray;
-use parry3d_f64::shape::CompositeShapeRef;
+use crate::geometry::neighbours::PointIndex;
+use crate::geometry::{MeshError, Plane, Point3, TriMesh};
+use parry3d_f64::shape::TriMesh as ParryMesh;
 use std::collections::HashMap;
 
 /// Rim edges lower than this above the table already touch it, metres.
 const ON_TABLE_M: f64 = 0.001;
 
-/// Start of the downward probe below a rim edge, metres: clear of the edge's own triangles.
-const PROBE_START_M: f64 = 0.0005;
+/// Radius of the balls stacked below a rim edge to look for observed surface, metres. Wide
+/// enough to find the wall below a hole in a tapered side, which is set in from the hole's
+/// upper edge by the taper.
+const PROBE_RADIUS_M: f64 = 0.004;
 
-/// `mesh` with walls from its lower rims down to `table`. A closed mesh is returned as it is.
-pub fn complete_to_table(mesh: &TriMesh, table: &Plane) -> TriMesh {
-    let Ok(parry) = mesh.to_parry() else {
-        return mesh.clone();
-    };
-    let down = -table.normal.into_inner();
-    let observed_below = |a: &Point3, b: &Point3, height_m: f64| {
-        let start = Point3::from((a.coords + b.coords) / 2.0) + down * PROBE_START_M;
-        let ray = Ray::new(start, down);
-        CompositeShapeRef(&parry)
-            .cast_local_ray(&ray, height_m, false)
-            .is_some()
-    };
+/// Observed vertices at least this far below a rim edge count as surface under it, metres.
+const BELOW_MARGIN_M: f64 = 0.0015;
+
+/// What the fingers close on: the observed reconstruction and, apart, the walls that
+/// complete it down to the table. Kept as two BVHs so the large observed mesh is indexed
+/// once, and so every hit says whether it touched something seen.
+pub struct ClosingMesh {
+    /// The reconstruction's mesh.
+    pub observed: ParryMesh,
+    /// The walls from its lower rims to the table; `None` when there are none.
+    pub walls: Option<ParryMesh>,
+}
+
+impl ClosingMesh {
+    /// Indexes `mesh` and completes it down to `table`.
+    pub fn new(mesh: &TriMesh, table: &Plane) -> Result<Self, MeshError> {
+        let observed = mesh.to_parry()?;
+        let walls = table_walls(mesh, table);
+        let walls = if walls.triangles.is_empty() {
+            None
+        } else {
+            Some(walls.to_parry()?)
+        };
+        Ok(ClosingMesh { observed, walls })
+    }
+
+    /// The meshes with a flag that says which is the walls.
+    pub fn parts(&self) -> impl Iterator<Item = (&ParryMesh, bool)> {
+        std::iter::once((&self.observed, false)).chain(self.walls.iter().map(|w| (w, true)))
+    }
+}
+
+/// The walls from the lower rims of `mesh` down to `table`, as a mesh of their own. Empty for
+/// a closed mesh.
+pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
     let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
     for tri in &mesh.triangles {
         for k in 0..3 {
             *directed.entry((tri[k], tri[(k + 1) % 3])).or_default() += 1;
         }
     }
-    let height = |i: u32| table.signed_distance_m(&mesh.vertices[i as usize]);
-    let mut vertices = mesh.vertices.clone();
-    let mut triangles = mesh.triangles.clone();
-    let mut dropped: HashMap<u32, u32> = HashMap::new();
-    let mut foot = |i: u32, vertices: &mut Vec<Point3>| -> u32 {
-        *dropped.entry(i).or_insert_with(|| {
+    let down = -table.normal.into_inner();
+    let index = PointIndex::new(&mesh.vertices);
+    let height = |p: &Point3| table.signed_distance_m(p);
+    // Is any observed vertex under the edge, in a stack of balls from just below it down to
+    // the table?
+    let observed_below = |a: &Point3, b: &Point3, edge_height_m: f64| {
+        let mid = Point3::from((a.coords + b.coords) / 2.0);
+        let mut depth_m = PROBE_RADIUS_M;
+        while depth_m < edge_height_m + PROBE_RADIUS_M {
+            let centre = mid + down * depth_m;
+            if index
+                .within(&centre, PROBE_RADIUS_M)
+                .iter()
+                .any(|&(j, _)| height(&mesh.vertices[j]) < edge_height_m - BELOW_MARGIN_M)
+            {
+                return true;
+            }
+            depth_m += PROBE_RADIUS_M;
+        }
+        false
+    };
+    let vertex_height = |i: u32| height(&mesh.vertices[i as usize]);
+    let mut vertices: Vec<Point3> = Vec::new();
+    let mut triangles = Vec::new();
+    // Original vertex → (its copy, its foot on the table) in the walls' own vertex list.
+    let mut copied: HashMap<u32, (u32, u32)> = HashMap::new();
+    let mut pair = |i: u32, vertices: &mut Vec<Point3>| -> (u32, u32) {
+        *copied.entry(i).or_insert_with(|| {
             let v = mesh.vertices[i as usize];
-            vertices.push(v - table.normal.into_inner() * table.signed_distance_m(&v));
-            (vertices.len() - 1) as u32
+            vertices.push(v);
+            vertices.push(v + down * table.signed_distance_m(&v));
+            let top = (vertices.len() - 2) as u32;
+            (top, top + 1)
         })
     };
     for tri in &mesh.triangles {
@@ -62,8 +110,8 @@ pub fn complete_to_table(mesh: &TriMesh, table: &Plane) -> TriMesh {
             if directed.contains_key(&(b, a)) {
                 continue; // an interior edge
             }
-            let edge_height_m = (height(a) + height(b)) / 2.0;
-            if height(c) <= edge_height_m || edge_height_m < ON_TABLE_M {
+            let edge_height_m = (vertex_height(a) + vertex_height(b)) / 2.0;
+            if vertex_height(c) <= edge_height_m || edge_height_m < ON_TABLE_M {
                 continue;
             }
             let (pa, pb) = (mesh.vertices[a as usize], mesh.vertices[b as usize]);
@@ -72,9 +120,10 @@ pub fn complete_to_table(mesh: &TriMesh, table: &Plane) -> TriMesh {
             }
             // The wall traverses the rim edge b → a, opposite to its triangle, so that the
             // completed surface stays consistently wound (outward normals).
-            let (a_foot, b_foot) = (foot(a, &mut vertices), foot(b, &mut vertices));
-            triangles.push([b, a, a_foot]);
-            triangles.push([b, a_foot, b_foot]);
+            let ((a_top, a_foot), (b_top, b_foot)) =
+                (pair(a, &mut vertices), pair(b, &mut vertices));
+            triangles.push([b_top, a_top, a_foot]);
+            triangles.push([b_top, a_foot, b_foot]);
         }
     }
     TriMesh {
@@ -88,21 +137,32 @@ mod tests {
     use super::*;
     use crate::geometry::Vector3;
 
-    /// A square tube 20 mm wide from z = 10 mm to 30 mm, outward wound, open at both ends.
+    /// A square tube 20 mm wide from z = 10 mm to 30 mm, outward wound, open at both ends,
+    /// with a vertex every 2 mm around (as dense as a marching-cubes mesh).
     fn open_tube() -> TriMesh {
         let h = 0.01;
         let corners = [(-h, -h), (h, -h), (h, h), (-h, h)];
+        let mut ring = Vec::new();
+        for k in 0..4 {
+            let (x0, y0) = corners[k];
+            let (x1, y1) = corners[(k + 1) % 4];
+            for s in 0..10 {
+                let t = s as f64 / 10.0;
+                ring.push((x0 + (x1 - x0) * t, y0 + (y1 - y0) * t));
+            }
+        }
+        let n = ring.len() as u32;
         let mut vertices = Vec::new();
         for z in [0.01, 0.03] {
-            for (x, y) in corners {
+            for &(x, y) in &ring {
                 vertices.push(Point3::new(x, y, z));
             }
         }
         let mut triangles = Vec::new();
-        for k in 0..4u32 {
-            let (a, b) = (k, (k + 1) % 4);
-            triangles.push([a, b, b + 4]);
-            triangles.push([a, b + 4, a + 4]);
+        for k in 0..n {
+            let (a, b) = (k, (k + 1) % n);
+            triangles.push([a, b, b + n]);
+            triangles.push([a, b + n, a + n]);
         }
         TriMesh {
             vertices,
@@ -113,23 +173,42 @@ mod tests {
     #[test]
     fn drops_walls_from_the_lower_rim_only() {
         let tube = open_tube();
-        let done = complete_to_table(&tube, &Plane::table_z0());
-        // Four lower rim edges, two wall triangles each; the upper rim is left open.
-        assert_eq!(done.triangles.len(), tube.triangles.len() + 8);
-        assert_eq!(done.vertices.len(), tube.vertices.len() + 4);
-        let lowest = done.vertices.iter().map(|v| v.z).fold(f64::MAX, f64::min);
+        let walls = table_walls(&tube, &Plane::table_z0());
+        // 40 lower rim edges, two wall triangles each; the upper rim is left open.
+        assert_eq!(walls.triangles.len(), 80);
+        let lowest = walls.vertices.iter().map(|v| v.z).fold(f64::MAX, f64::min);
         assert!(lowest.abs() < 1e-12);
+        let highest = walls.vertices.iter().map(|v| v.z).fold(f64::MIN, f64::max);
+        assert!(
+            (highest - 0.01).abs() < 1e-12,
+            "walls start at the lower rim"
+        );
         // Walls face outward like the tube's sides.
-        for t in tube.triangles.len()..done.triangles.len() {
-            let [a, b, c] = done.corners(t);
+        for t in 0..walls.triangles.len() {
+            let [a, b, c] = walls.corners(t);
             let centre = (a.coords + b.coords + c.coords) / 3.0;
             let outward = Vector3::new(centre.x, centre.y, 0.0);
-            assert!(done.triangle_normal(t).dot(&outward) > 0.0, "triangle {t}");
+            assert!(walls.triangle_normal(t).dot(&outward) > 0.0, "triangle {t}");
         }
-        // Completing twice adds nothing: the old rim is now interior, the feet are on the table.
-        assert_eq!(
-            complete_to_table(&done, &Plane::table_z0()).triangles.len(),
-            done.triangles.len()
+    }
+
+    #[test]
+    fn a_hole_in_a_side_gets_no_wall() {
+        // The tube above a second, slightly narrower tube 8 mm lower (a tapered side with a
+        // band unobserved between them): the upper tube's rim has observed mesh under it,
+        // so only the bottom tube's rim is dropped.
+        let mut tube = open_tube();
+        let mut lower = open_tube();
+        for v in &mut lower.vertices {
+            *v = Point3::new(v.x * 0.9, v.y * 0.9, v.z - 0.008);
+        }
+        tube.append(&lower);
+        let walls = table_walls(&tube, &Plane::table_z0());
+        assert_eq!(walls.triangles.len(), 80);
+        let highest = walls.vertices.iter().map(|v| v.z).fold(f64::MIN, f64::max);
+        assert!(
+            (highest - 0.002).abs() < 1e-12,
+            "walls start at the lowest rim, got {highest}"
         );
     }
 }
