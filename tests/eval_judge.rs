@@ -133,8 +133,8 @@ fn grasp_through_the_table_fails() {
     let g = gripper();
     let judge = Judge::new(&cup, &Plane::table_z0(), &g, JudgeConfig::default()).unwrap();
     let bottom = cup.keypoints["bottom"];
-    // Top-down across the body with the TCP 5 mm above the table: the fingertips (9 mm past
-    // the TCP) are 4 mm inside the table.
+    // Top-down across the body with the TCP 5 mm above the table: the fingertips (9.25 mm
+    // past the TCP) are 4.25 mm inside the table.
     let pose = tcp(
         Point3::new(bottom.x, bottom.y, 0.005),
         Vector3::y(),
@@ -142,7 +142,7 @@ fn grasp_through_the_table_fails() {
     );
     let v = judge.judge(&pose, 0.08);
     assert_eq!(v.outcome, Outcome::TableCollision, "{}", v.reason);
-    assert!(v.reason.contains("4.0 mm below"), "{}", v.reason);
+    assert!(v.reason.contains("4.2 mm below"), "{}", v.reason);
 }
 
 #[test]

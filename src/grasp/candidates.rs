@@ -6,10 +6,11 @@
 //! hand in that plane, with two departures that a tabletop object needs:
 //! - **A level closing axis.** The closing axis is the normal's horizontal part and the hand
 //!   comes straight down. A closing axis along a tilted normal sends the far finger under the
-//!   object, into the table or through the unobserved underside. Where the normal is close to
-//!   vertical (the top of a lying handle, a rim) its horizontal part means nothing; there the
-//!   closing axis is the horizontal direction in which the nearby surface is narrowest (the
-//!   minor axis of its footprint), which crosses a handle rather than running along it.
+//!   object, into the table or through the unobserved underside. Where the nearby surface's
+//!   footprint is elongated and narrow another way (across a cup's handle, whose recovered
+//!   normals scatter), that way is tried as well. Where the normal is close to vertical (the
+//!   top of a lying handle, a rim) its horizontal part means nothing; there the footprint's
+//!   narrow way is the only axis, which crosses a handle rather than running along it.
 //! - **Depths.** The sampled point on the upper side of a lying handle has a normal far outside
 //!   the friction cone for a level closing axis; the same hand a centimetre lower closes on
 //!   the handle's sides. Each candidate is therefore also tried advanced along its approach
@@ -56,7 +57,7 @@ fn footprint_minor_axis(
     up: &Vector3,
     index: &PointIndex,
     points: &[Point3],
-) -> Option<Vector3> {
+) -> Option<Footprint> {
     let near = index.within(point, FOOTPRINT_RADIUS_M);
     if near.len() < 3 {
         return None;
@@ -80,12 +81,28 @@ fn footprint_minor_axis(
     };
     let v = eigen.eigenvectors.column(minor);
     let axis = (e1 * v[0] + e2 * v[1]).try_normalize(1e-9)?;
-    Some(if axis.dot(&(point.coords - centre)) < 0.0 {
-        -axis
-    } else {
-        axis
+    let major_m2 = eigen.eigenvalues[1 - minor];
+    Some(Footprint {
+        minor_axis: if axis.dot(&(point.coords - centre)) < 0.0 {
+            -axis
+        } else {
+            axis
+        },
+        elongated: major_m2 > 0.0 && eigen.eigenvalues[minor] < ELONGATED_RATIO * major_m2,
     })
 }
+
+/// The horizontal shape of the surface around a point.
+struct Footprint {
+    /// Where the surface is narrowest, pointing from its centre towards the point.
+    minor_axis: Vector3,
+    /// True when clearly narrower one way than the other (variance ratio below
+    /// [`ELONGATED_RATIO`]): a handle, a wall, a rim.
+    elongated: bool,
+}
+
+/// Variance ratio (minor / major) below which a footprint is elongated.
+const ELONGATED_RATIO: f64 = 0.5;
 
 /// A candidate's closing axis (TCP y, from the −y finger to the +y finger).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -97,30 +114,57 @@ pub struct ClosingAxis {
     pub across_footprint: bool,
 }
 
-/// The closing axis for a candidate at `point` (see the module header).
-pub fn closing_axis(
+/// The closing axes tried for a candidate at `point` (see the module header): the levelled
+/// normal, and across the footprint where that is elongated and points another way (on a
+/// cup's handle the recovered normals scatter, and the narrow way across the handle is the
+/// one a parallel hand can close on). Steep normals get the footprint's axis alone.
+pub fn closing_axes(
     point: &Point3,
     normal: &Vector3,
     up: &Vector3,
     index: &PointIndex,
     points: &[Point3],
-) -> Option<ClosingAxis> {
-    let n = normal.try_normalize(1e-12)?;
+) -> Vec<ClosingAxis> {
+    let Some(n) = normal.try_normalize(1e-12) else {
+        return Vec::new();
+    };
     let tilt_rad = up.dot(&n).clamp(-1.0, 1.0).asin().abs();
-    if tilt_rad < STEEP_NORMAL_RAD {
-        let y = (n - up * up.dot(&n)).try_normalize(1e-9)?;
-        Some(ClosingAxis {
-            y,
-            across_footprint: false,
-        })
-    } else {
-        let y = footprint_minor_axis(point, up, index, points)?;
-        Some(ClosingAxis {
-            y,
-            across_footprint: true,
-        })
+    let footprint = footprint_minor_axis(point, up, index, points);
+    if tilt_rad >= STEEP_NORMAL_RAD {
+        return footprint
+            .map(|f| ClosingAxis {
+                y: f.minor_axis,
+                across_footprint: true,
+            })
+            .into_iter()
+            .collect();
     }
+    let Some(level) = (n - up * up.dot(&n)).try_normalize(1e-9) else {
+        return Vec::new();
+    };
+    let mut axes = vec![ClosingAxis {
+        y: level,
+        across_footprint: false,
+    }];
+    if let Some(f) = footprint.filter(|f| f.elongated) {
+        // Turned so the +y finger still faces the point's side.
+        let y = if f.minor_axis.dot(&level) < 0.0 {
+            -f.minor_axis
+        } else {
+            f.minor_axis
+        };
+        if y.dot(&level) < DISTINCT_AXES_COS {
+            axes.push(ClosingAxis {
+                y,
+                across_footprint: false,
+            });
+        }
+    }
+    axes
 }
+
+/// Two closing axes closer than this cosine (30°) are one.
+const DISTINCT_AXES_COS: f64 = 0.866;
 
 /// The shallowest pose of a candidate: the TCP axes from the closing axis and straight down,
 /// turned by `rotation_rad` about y; the origin midway between `point` and the first surface

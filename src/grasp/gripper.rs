@@ -45,6 +45,11 @@ pub struct Gripper {
     /// Collision box of the +y finger at zero opening (inner face, the pad, at y = 0); it moves by
     /// half the opening along +y, and is mirrored (y → −y) for the other finger.
     pub finger_box: BoxSpec,
+    /// Further collision boxes of the +y finger, in the same convention as `finger_box`,
+    /// that never touch first: the parts of the finger behind and above the pad (the Franka
+    /// finger is cranked outward above its rubber tip). They move and mirror with the finger.
+    #[serde(default)]
+    pub finger_links: Vec<BoxSpec>,
     /// Pose of the TCP in the arm's flange frame.
     pub flange_from_tcp: PoseJson,
     /// Maximum continuous grip force, newtons.
@@ -142,6 +147,14 @@ impl Gripper {
             return Err(self.invalid(
                 "finger box's inner face (the pad) must be at y = 0 at zero opening".into(),
             ));
+        }
+        for (i, b) in self.finger_links.iter().enumerate() {
+            check_box(b).map_err(|r| self.invalid(format!("finger link {i}: {r}")))?;
+            if b.centre_m[1] - b.half_extents_m[1] < -1e-6 {
+                return Err(self.invalid(format!(
+                    "finger link {i} reaches past the pad's plane towards the other finger"
+                )));
+            }
         }
         self.flange_from_tcp()?;
         Ok(())

@@ -11,8 +11,8 @@ use parry3d_f64::shape::{Cuboid, TriMesh as ParryMesh};
 #[derive(Debug, Clone)]
 pub struct HandGeometry {
     palm: Vec<(Isometry3, Cuboid)>,
-    finger_centre: Vector3,
-    finger: Cuboid,
+    /// The +y finger's boxes at zero opening (the pad's box first) as (centre, shape).
+    finger: Vec<(Vector3, Cuboid)>,
 }
 
 fn cuboid(b: &BoxSpec) -> Cuboid {
@@ -28,22 +28,23 @@ impl HandGeometry {
                 .iter()
                 .map(|b| (Isometry3::from(Translation3::from(b.centre())), cuboid(b)))
                 .collect(),
-            finger_centre: gripper.finger_box.centre(),
-            finger: cuboid(&gripper.finger_box),
+            finger: std::iter::once(&gripper.finger_box)
+                .chain(&gripper.finger_links)
+                .map(|b| (b.centre(), cuboid(b)))
+                .collect(),
         }
     }
 
     /// Every box as (`tcp_from_box`, shape) at the given opening: palm boxes, then the +y
-    /// and −y fingers.
+    /// and −y fingers (each finger's pad box first).
     pub fn boxes_at(&self, opening_m: f64) -> Vec<(Isometry3, Cuboid)> {
         let mut boxes = self.palm.clone();
-        let c = self.finger_centre;
         let half = opening_m / 2.0;
-        for centre in [
-            Vector3::new(c.x, c.y + half, c.z),
-            Vector3::new(c.x, -(c.y + half), c.z),
-        ] {
-            boxes.push((Isometry3::from(Translation3::from(centre)), self.finger));
+        for side in [1.0, -1.0] {
+            for (c, shape) in &self.finger {
+                let centre = Vector3::new(c.x, side * (c.y + half), c.z);
+                boxes.push((Isometry3::from(Translation3::from(centre)), *shape));
+            }
         }
         boxes
     }

@@ -9,6 +9,14 @@
 //!   y axis by casting rays over its pad onto the extraction's mesh (parry). The first pad ray
 //!   to touch decides the contact. The TCP is then re-centred between the two contacts, as the
 //!   coupled jaws of a real hand would push the object (or the arm would follow).
+//! - **What the fingers close on.** The reconstruction's underside is never observed, so the
+//!   mesh is completed down to the table under its lower rims (`support`); contacts on that
+//!   completion are rejected, since nothing was seen there.
+//! - **Candidates.** Level closing axes, a second axis across the surface's footprint, and
+//!   several depths along the approach per candidate (`candidates`): the paper's single pose
+//!   per sample closes, on a tabletop object, through the table or the unseen underside.
+//! - **Contact normals** are the mean recovered normal under a quarter of the pad, not one
+//!   sample's: a single pSDF normal is tens of degrees noisy where the views were grazing.
 //! - **Only two-finger parallel hands** are planned for; a gripper file with another finger
 //!   count is rejected with an error that says so, rather than planned for wrongly.
 //! - **P3 (eq. 5)** is stated per constraint, not per contact. With one constraint per
@@ -37,7 +45,7 @@ mod planner;
 mod sampling;
 mod support;
 
-pub use candidates::{advanced, candidate_start, closing_axis, ClosingAxis};
+pub use candidates::{advanced, candidate_start, closing_axes, ClosingAxis};
 pub use closing::{close_fingers, CloseFailure, ClosedGrasp};
 pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};

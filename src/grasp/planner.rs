@@ -1,7 +1,7 @@
 //! `plan`: sampling (∝ T_i, or uniform for the baseline), 135 candidates, closing, collision,
 //! scoring (eq. 2–5), reachability, and local optimisation of the best (sec. III-D).
 
-use super::candidates::{advanced, candidate_start, closing_axis};
+use super::candidates::{advanced, candidate_start, closing_axes};
 use super::closing::{close_fingers, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
@@ -207,6 +207,10 @@ struct Context<'a> {
 /// larger side (see `Context::pad_normal`).
 const PAD_FOOTPRINT: f64 = 0.25;
 
+/// Points whose normal is within 60° of facing the pad count towards its normal; the
+/// side faces of a small part (a handle's edges, at 90°) are left out.
+const FACING_COS: f64 = 0.5;
+
 /// A pose that passed the cheap checks and has been scored; collision and reach are left.
 struct Scored {
     grasp: Grasp,
@@ -289,14 +293,13 @@ impl Context<'_> {
     /// are left out.
     fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
         let radius_m = PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m);
-        let sum = self
-            .index
+        self.index
             .within(contact, radius_m)
             .iter()
             .map(|&(j, _)| self.surface.normals[j])
-            .filter(|n| n.dot(push) < 0.0)
-            .fold(Vector3::zeros(), |acc, n| acc + n);
-        sum.try_normalize(1e-9)
+            .filter(|n| n.dot(push) < -FACING_COS)
+            .fold(Vector3::zeros(), |acc, n| acc + n)
+            .try_normalize(1e-9)
     }
 
     /// The expensive checks of a scored pose: the hand against the object, then the arm.
@@ -456,14 +459,22 @@ pub fn plan(
             let normal = ctx
                 .pad_normal(point, &-surface.normals[i])
                 .unwrap_or(surface.normals[i]);
-            let axis = closing_axis(point, &normal, &up, &ctx.index, &surface.points)
-                .ok_or(DropReason::NoContact)?;
-            let start = candidate_start(point, &axis, rotation_rad, &up, &ctx.mesh, gripper)?;
-            ctx.best_of(&advanced(
-                &start,
-                config.depth_step_m,
-                ctx.depth_limit_m(&start),
-            ))
+            let mut poses = Vec::new();
+            let mut first_failure = None;
+            for axis in closing_axes(point, &normal, &up, &ctx.index, &surface.points) {
+                match candidate_start(point, &axis, rotation_rad, &up, &ctx.mesh, gripper) {
+                    Ok(start) => poses.extend(advanced(
+                        &start,
+                        config.depth_step_m,
+                        ctx.depth_limit_m(&start),
+                    )),
+                    Err(e) => first_failure = first_failure.or(Some(DropReason::from(e))),
+                }
+            }
+            if poses.is_empty() {
+                return Err(first_failure.unwrap_or(DropReason::NoContact));
+            }
+            ctx.best_of(&poses)
         })
         .collect();
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();

@@ -190,7 +190,10 @@ mod tests {
             &grasp,
             &GraspStyle::default(),
         );
-        assert_eq!(drawn, 4 * 12 + 1);
+        // Every box's 12 edges (palm boxes, then each finger's pad box and links) and the
+        // closing line.
+        let boxes = gripper.palm_boxes.len() + 2 * (1 + gripper.finger_links.len());
+        assert_eq!(drawn, boxes * 12 + 1);
         let lit: Vec<(u32, u32)> = image
             .enumerate_pixels()
             .filter(|(_, _, p)| p.0 == GraspStyle::default().hand)
