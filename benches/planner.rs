@@ -1,12 +1,19 @@
 //! Planning alone (sec. III-D): surface, mesh and task scores given; 45 samples × 3
 //! rotations = 135 candidates closed, collision-checked, scored and IK-checked, then 3
-//! rounds of local optimisation. Goal: median ≤ 20 ms on the 2-core dev machine.
+//! rounds of local optimisation. Goal: median ≤ 20 ms on the 2-core dev machine. Two
+//! workloads side by side: an analytic mug-sized cylinder, and a cup fused from four noisy
+//! 640×360 views and scored by the shipped cup/handover model (what a session plans on).
 
 use criterion::{criterion_group, criterion_main, Criterion};
-use keygrasp::geometry::Plane;
+use keygrasp::eval::protocol::eval_render_config;
+use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig};
+use keygrasp::geometry::{Plane, Surface, TriMesh};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{plan, Gripper, PlannerConfig};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::sim::{render_scene, SceneSpec};
+use keygrasp::store::ModelStore;
+use keygrasp::task_model::ModelRegistry;
 use std::path::Path;
 use std::sync::Arc;
 
@@ -55,6 +62,23 @@ fn bench_plan(c: &mut Criterion) {
             out.grasps.first().map(|g| g.score)
         );
     }
+    if let Some((surface, mesh, scores)) = fused_cup() {
+        c.bench_function("plan_fused_cup_handover", |b| {
+            b.iter(|| {
+                plan(
+                    &surface,
+                    &mesh,
+                    Some(&scores),
+                    &table,
+                    &gripper,
+                    &reach,
+                    &config,
+                )
+                .map(|out| out.grasps.len())
+                .unwrap_or(0)
+            })
+        });
+    }
     c.bench_function("plan_135_candidates_plus_optimisation", |b| {
         b.iter(|| {
             plan(
@@ -70,6 +94,31 @@ fn bench_plan(c: &mut Criterion) {
             .unwrap_or(0)
         })
     });
+}
+
+/// Surface, mesh and cup/handover scores of cup instance 1 fused from the evaluation's views.
+fn fused_cup() -> Option<(Surface, TriMesh, Vec<f64>)> {
+    let spec = SceneSpec {
+        class: "cup".into(),
+        instance: 1,
+        seed: 3,
+        yaw_rad: 0.7,
+        scale: 1.0,
+    };
+    let scene = render_scene(&spec, &eval_render_config()).ok()?;
+    let extraction = reconstruct(
+        &scene.capture.frames,
+        &FusionConfig::default(),
+        &ExtractConfig::default(),
+    )
+    .ok()?;
+    let store = ModelStore::open(Path::new(concat!(env!("CARGO_MANIFEST_DIR"), "/models"))).ok()?;
+    let registry = ModelRegistry::load(&store).ok()?;
+    let model = registry.resolve("cup", "handover").ok()?;
+    let scores = model
+        .score(&extraction.surface.points, &scene.object.keypoints)
+        .ok()?;
+    Some((extraction.surface, extraction.mesh, scores))
 }
 
 criterion_group!(benches, bench_plan);

@@ -132,8 +132,8 @@ impl Default for PlannerConfig {
             min_clearance_m: 0.001,
             table_clearance_m: 0.002,
             pregrasp_retreat_m: 0.10,
-            depth_step_m: 0.003,
-            max_depth_m: 0.03,
+            depth_step_m: 0.004,
+            max_depth_m: 0.028,
             seed: 0,
         }
     }

@@ -31,6 +31,10 @@ const PROBE_RADIUS_M: f64 = 0.004;
 /// Observed vertices at least this far below a rim edge count as surface under it, metres.
 const BELOW_MARGIN_M: f64 = 0.0015;
 
+/// How far below a rim edge the probe looks, metres: an unobserved band taller than this is
+/// taken for the underside rather than a hole.
+const PROBE_DEPTH_M: f64 = 0.012;
+
 /// What the fingers close on: the observed reconstruction and, apart, the walls that
 /// complete it down to the table. Kept as two BVHs so the large observed mesh is indexed
 /// once, and so every hit says whether it touched something seen.
@@ -44,8 +48,9 @@ pub struct ClosingMesh {
 impl ClosingMesh {
     /// Indexes `mesh` and completes it down to `table`.
     pub fn new(mesh: &TriMesh, table: &Plane) -> Result<Self, MeshError> {
-        let observed = mesh.to_parry()?;
-        let walls = table_walls(mesh, table);
+        // The two are independent and each takes ~10 ms on a cup: build them side by side.
+        let (observed, walls) = rayon::join(|| mesh.to_parry(), || table_walls(mesh, table));
+        let observed = observed?;
         let walls = if walls.triangles.is_empty() {
             None
         } else {
@@ -63,12 +68,13 @@ impl ClosingMesh {
 /// The walls from the lower rims of `mesh` down to `table`, as a mesh of their own. Empty for
 /// a closed mesh.
 pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
-    let mut directed: HashMap<(u32, u32), u32> = HashMap::new();
-    for tri in &mesh.triangles {
-        for k in 0..3 {
-            *directed.entry((tri[k], tri[(k + 1) % 3])).or_default() += 1;
-        }
-    }
+    // Every directed edge, sorted: an edge a → b is on a boundary when b → a is absent.
+    let mut directed: Vec<(u32, u32)> = mesh
+        .triangles
+        .iter()
+        .flat_map(|tri| (0..3).map(move |k| (tri[k], tri[(k + 1) % 3])))
+        .collect();
+    directed.sort_unstable();
     let down = -table.normal.into_inner();
     let index = PointIndex::new(&mesh.vertices);
     let height = |p: &Point3| table.signed_distance_m(p);
@@ -77,7 +83,7 @@ pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
     let observed_below = |a: &Point3, b: &Point3, edge_height_m: f64| {
         let mid = Point3::from((a.coords + b.coords) / 2.0);
         let mut depth_m = PROBE_RADIUS_M;
-        while depth_m < edge_height_m + PROBE_RADIUS_M {
+        while depth_m < (edge_height_m + PROBE_RADIUS_M).min(PROBE_DEPTH_M + PROBE_RADIUS_M) {
             let centre = mid + down * depth_m;
             if index
                 .within(&centre, PROBE_RADIUS_M)
@@ -107,7 +113,7 @@ pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
     for tri in &mesh.triangles {
         for k in 0..3 {
             let (a, b, c) = (tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]);
-            if directed.contains_key(&(b, a)) {
+            if directed.binary_search(&(b, a)).is_ok() {
                 continue; // an interior edge
             }
             let edge_height_m = (vertex_height(a) + vertex_height(b)) / 2.0;
