@@ -175,8 +175,8 @@ async fn run(options: Options) -> anyhow::Result<()> {
         options.sessions_per_level
     );
     println!(
-        "{:>11} {:>10} {:>10} {:>10} {:>10} {:>12}",
-        "concurrency", "sessions", "sessions/s", "p50 ms", "p99 ms", "VmHWM MB"
+        "{:>11} {:>10} {:>10} {:>10} {:>10} {:>12} {:>14}",
+        "concurrency", "sessions", "sessions/s", "p50 ms", "p99 ms", "VmHWM MB", "grasps/plan"
     );
     let url = format!("http://{grpc_addr}");
     for &concurrency in &options.levels {
@@ -191,28 +191,33 @@ async fn run(options: Options) -> anyhow::Result<()> {
                 // One channel (one HTTP/2 connection) per worker, like one robot.
                 let mut client = GraspPlannerClient::connect(url).await?;
                 let mut latencies = Vec::with_capacity(per_worker);
+                let mut grasps = 0usize;
                 for _ in 0..per_worker {
                     let t = Instant::now();
-                    one_session(&mut client, &class, &task, &frames).await?;
+                    grasps += one_session(&mut client, &class, &task, &frames).await?;
                     latencies.push(t.elapsed());
                 }
-                anyhow::Ok(latencies)
+                anyhow::Ok((latencies, grasps))
             }));
         }
         let mut latencies = Vec::new();
+        let mut grasps = 0usize;
         for worker in workers {
-            latencies.extend(worker.await??);
+            let (l, g) = worker.await??;
+            latencies.extend(l);
+            grasps += g;
         }
         let wall = start.elapsed();
         latencies.sort();
         println!(
-            "{:>11} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>12.1}",
+            "{:>11} {:>10} {:>10.1} {:>10.1} {:>10.1} {:>12.1} {:>14.1}",
             concurrency,
             latencies.len(),
             latencies.len() as f64 / wall.as_secs_f64(),
             percentile(&latencies, 0.50).as_secs_f64() * 1000.0,
             percentile(&latencies, 0.99).as_secs_f64() * 1000.0,
-            vm_hwm_kb().map_or(f64::NAN, |kb| kb as f64 / 1024.0)
+            vm_hwm_kb().map_or(f64::NAN, |kb| kb as f64 / 1024.0),
+            grasps as f64 / latencies.len().max(1) as f64
         );
     }
     let _ = stop_tx.send(());
