@@ -62,37 +62,26 @@ fn bench_plan(c: &mut Criterion) {
             out.grasps.first().map(|g| g.score)
         );
     }
+    let run = |surface: &Surface, mesh: &TriMesh, scores: &[f64]| {
+        plan(
+            surface,
+            mesh,
+            Some(scores),
+            &table,
+            &gripper,
+            &reach,
+            &config,
+        )
+        .map(|out| out.grasps.len())
+        .unwrap_or(0)
+    };
     if let Some((surface, mesh, scores)) = fused_cup() {
         c.bench_function("plan_fused_cup_handover", |b| {
-            b.iter(|| {
-                plan(
-                    &surface,
-                    &mesh,
-                    Some(&scores),
-                    &table,
-                    &gripper,
-                    &reach,
-                    &config,
-                )
-                .map(|out| out.grasps.len())
-                .unwrap_or(0)
-            })
+            b.iter(|| run(&surface, &mesh, &scores))
         });
     }
     c.bench_function("plan_135_candidates_plus_optimisation", |b| {
-        b.iter(|| {
-            plan(
-                &surface,
-                &mesh,
-                Some(&scores),
-                &table,
-                &gripper,
-                &reach,
-                &config,
-            )
-            .map(|out| out.grasps.len())
-            .unwrap_or(0)
-        })
+        b.iter(|| run(&surface, &mesh, &scores))
     });
 }
 
