@@ -3,14 +3,14 @@
 //! Each best grasp is judged on the ground truth (lift and hold) and against the task's part
 //! labels, as `keygrasp eval` does (`eval::protocol`).
 
+mod panda_common;
+
 use keygrasp::eval::protocol::{eval_render_config, trial_spec, Bench, ModelKind};
 use keygrasp::eval::JudgeConfig;
-use keygrasp::grasp::{Gripper, PlannerConfig};
-use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::grasp::PlannerConfig;
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
 use std::path::Path;
-use std::sync::Arc;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
@@ -18,16 +18,7 @@ const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
     let registry = ModelRegistry::load(&store).unwrap();
-    let gripper = Gripper::load(Path::new(&format!(
-        "{ROOT}/models/grippers/panda_hand.json"
-    )))
-    .unwrap();
-    let robot = Robot::from_urdf(Path::new(&format!("{ROOT}/models/robots/panda.urdf"))).unwrap();
-    let reach = Reachability::new(
-        Arc::new(robot),
-        default_world_from_base(),
-        gripper.flange_from_tcp().unwrap(),
-    );
+    let (gripper, reach) = panda_common::panda();
     let bench = Bench {
         registry: &registry,
         gripper: &gripper,

@@ -1,15 +1,15 @@
 //! `pipeline::plan` on an analytic object: task scores flow from the model into P3 and the
 //! report, the baseline needs no model, and missing keypoints are an error that names them.
 
+mod panda_common;
+
 use keygrasp::fusion::Extraction;
 use keygrasp::geometry::{Plane, Point3};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{Gripper, PlannerConfig};
 use keygrasp::keypoints::{Keypoints3d, Triangulation};
 use keygrasp::pipeline::plan::{plan, PipelineError, TaskScorer};
-use keygrasp::robot::{default_world_from_base, Reachability, Robot};
-use std::path::Path;
-use std::sync::Arc;
+use keygrasp::robot::Reachability;
 
 /// Scores points by their height relative to the `top` keypoint: 1 within 40 mm of it,
 /// falling linearly to 0 at 80 mm.
@@ -42,17 +42,7 @@ fn setup() -> (Extraction, Gripper, Reachability) {
         mesh,
         surface,
     };
-    let root = env!("CARGO_MANIFEST_DIR");
-    let gripper = Gripper::load(Path::new(&format!(
-        "{root}/models/grippers/panda_hand.json"
-    )))
-    .unwrap();
-    let robot = Robot::from_urdf(Path::new(&format!("{root}/models/robots/panda.urdf"))).unwrap();
-    let reach = Reachability::new(
-        Arc::new(robot),
-        default_world_from_base(),
-        gripper.flange_from_tcp().unwrap(),
-    );
+    let (gripper, reach) = panda_common::panda();
     (extraction, gripper, reach)
 }
 

@@ -3,32 +3,23 @@
 //! triangle. Surfaces are sampled on the true meshes with the true keypoints, as the task
 //! model tests do; `tests/planner_fused.rs` plans on fused reconstructions.
 
+mod panda_common;
+
 use keygrasp::geometry::{Isometry3, Plane, Point3, Vector3};
 use keygrasp::grasp::analytic::sampled_surface;
-use keygrasp::grasp::{plan, Gripper, PlannerConfig};
-use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::grasp::{plan, PlannerConfig};
 use keygrasp::sim::{make_instance, task_region};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
 use parry3d_f64::shape::CompositeShapeRef;
 use std::path::Path;
-use std::sync::Arc;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
 /// Part labels of the best grasp's two contacts for (class, task) on `instance`, task-guided
 /// or baseline.
 fn best_contact_parts(class: &str, task: &str, instance: u32, baseline: bool) -> Vec<String> {
-    let hand = Gripper::load(Path::new(&format!(
-        "{ROOT}/models/grippers/panda_hand.json"
-    )))
-    .unwrap();
-    let robot = Robot::from_urdf(Path::new(&format!("{ROOT}/models/robots/panda.urdf"))).unwrap();
-    let reach = Reachability::new(
-        Arc::new(robot),
-        default_world_from_base(),
-        hand.flange_from_tcp().unwrap(),
-    );
+    let (hand, reach) = panda_common::panda();
     let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
     let registry = ModelRegistry::load(&store).unwrap();
     let model = registry.resolve(class, task).unwrap();
