@@ -13,15 +13,7 @@ use std::collections::BTreeMap;
 
 /// A quarter-resolution D415: same field of view, 16× fewer rays.
 fn small() -> Intrinsics {
-    let full = Intrinsics::d415_1280x720();
-    Intrinsics {
-        width: 320,
-        height: 180,
-        fx: full.fx / 4.0,
-        fy: full.fy / 4.0,
-        cx: 159.5,
-        cy: 89.5,
-    }
+    Intrinsics::d415_at_width(320)
 }
 
 fn config(add_noise: bool) -> RenderConfig {

@@ -93,6 +93,23 @@ impl Intrinsics {
         }
     }
 
+    /// The D415's field of view at a smaller (or larger) image `width`, 16:9: the focal
+    /// lengths scale with the width, the principal point stays at the centre. Used for fast
+    /// renders (320 or 640 pixels wide) that keep the camera's geometry.
+    pub fn d415_at_width(width: u32) -> Self {
+        let full = Intrinsics::d415_1280x720();
+        let s = f64::from(width) / f64::from(full.width);
+        let height = (f64::from(full.height) * s).round() as u32;
+        Intrinsics {
+            width,
+            height,
+            fx: full.fx * s,
+            fy: full.fy * s,
+            cx: (f64::from(width) - 1.0) / 2.0,
+            cy: (f64::from(height) - 1.0) / 2.0,
+        }
+    }
+
     /// Checks sizes and focal lengths are positive and everything is finite.
     pub fn validate(&self) -> Result<(), CameraError> {
         if self.width == 0 || self.height == 0 {
@@ -352,4 +369,21 @@ fn check_len(
         });
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Intrinsics;
+
+    #[test]
+    fn scaled_d415_keeps_the_field_of_view() {
+        let full = Intrinsics::d415_1280x720();
+        let half = Intrinsics::d415_at_width(640);
+        assert_eq!((half.width, half.height), (640, 360));
+        assert!((half.fx - full.fx / 2.0).abs() < 1e-12);
+        assert_eq!((half.cx, half.cy), (319.5, 179.5));
+        let hfov = |k: &Intrinsics| 2.0 * (0.5 * k.width as f64 / k.fx).atan();
+        assert!((hfov(&half) - hfov(&full)).abs() < 1e-12);
+        assert!((hfov(&full) - 65.0f64.to_radians()).abs() < 1e-12);
+    }
 }

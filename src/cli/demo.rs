@@ -50,18 +50,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
 }
 
 fn render_config(width: u32) -> keygrasp::sim::RenderConfig {
-    let full = keygrasp::camera::Intrinsics::d415_1280x720();
-    let s = f64::from(width) / 1280.0;
-    let height = (720.0 * s).round() as u32;
     keygrasp::sim::RenderConfig {
-        intrinsics: keygrasp::camera::Intrinsics {
-            width,
-            height,
-            fx: full.fx * s,
-            fy: full.fy * s,
-            cx: (f64::from(width) - 1.0) / 2.0,
-            cy: (f64::from(height) - 1.0) / 2.0,
-        },
+        intrinsics: keygrasp::camera::Intrinsics::d415_at_width(width),
         ..keygrasp::sim::RenderConfig::default()
     }
 }

@@ -113,16 +113,8 @@ pub struct Bench<'a> {
 
 /// 640×360 views with the D415's field of view.
 pub fn eval_render_config() -> RenderConfig {
-    let full = Intrinsics::d415_1280x720();
     RenderConfig {
-        intrinsics: Intrinsics {
-            width: 640,
-            height: 360,
-            fx: full.fx / 2.0,
-            fy: full.fy / 2.0,
-            cx: 319.5,
-            cy: 179.5,
-        },
+        intrinsics: Intrinsics::d415_at_width(640),
         ..RenderConfig::default()
     }
 }

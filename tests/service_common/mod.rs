@@ -153,16 +153,8 @@ pub fn parse_prometheus(text: &str) -> Vec<(String, f64)> {
 /// Small (320×180) renders of the D415 view: fast to ray-cast and fuse, still 1.6 mm per
 /// pixel at the sim's viewing distance.
 pub fn small_render_config() -> keygrasp::sim::RenderConfig {
-    let full = keygrasp::camera::Intrinsics::d415_1280x720();
     keygrasp::sim::RenderConfig {
-        intrinsics: keygrasp::camera::Intrinsics {
-            width: 320,
-            height: 180,
-            fx: full.fx / 4.0,
-            fy: full.fy / 4.0,
-            cx: 159.5,
-            cy: 89.5,
-        },
+        intrinsics: keygrasp::camera::Intrinsics::d415_at_width(320),
         ..keygrasp::sim::RenderConfig::default()
     }
 }
