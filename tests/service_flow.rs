@@ -149,6 +149,13 @@ async fn full_flow_upload_and_restart() {
 
     let second = plan(&mut client, &id, "handover").await.unwrap();
     assert_eq!(second.model_version, new_version);
+    // No frame was fused since the first plan: the session's perception is reused.
+    assert!(
+        second.timings_ms.contains_key("perceive_reused"),
+        "{:?}",
+        second.timings_ms
+    );
+    assert_eq!(second.keypoints, first.keypoints);
     let fetched = http
         .get(server.url(&format!("/v1/exemplars/{exemplar_id}")))
         .send()

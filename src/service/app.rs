@@ -180,6 +180,7 @@ impl App {
             given_keypoints_3d: BTreeMap::new(),
             plans: Vec::new(),
             outcomes: Vec::new(),
+            perception: None,
         })?;
         metrics::sessions_open(self.sessions.len());
         Ok(id)

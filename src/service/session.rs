@@ -3,12 +3,15 @@
 //! produced and the outcomes the robot reported.
 //!
 //! Depth buffers are dropped as soon as a frame is fused (the grid holds what they said), so a
-//! session's memory is the grid plus a few hundred bytes per frame.
+//! session's memory is the grid plus a few hundred bytes per frame, plus the last perception
+//! (a few MB) kept for the next plan.
 
 use crate::camera::{DepthImage, Frame, Intrinsics, Keypoint2d};
 use crate::fusion::PsdfGrid;
 use crate::geometry::{Isometry3, Plane, Point3};
+use crate::pipeline::perceive::Perception;
 use std::collections::BTreeMap;
+use std::sync::Arc;
 
 /// The 2-D keypoint observations of one frame, kept for triangulation after its depth is
 /// fused and dropped.
@@ -86,12 +89,38 @@ pub struct Session {
     pub plans: Vec<PlanSummary>,
     /// Outcomes reported.
     pub outcomes: Vec<Outcome>,
+    /// The last perception (extracted surface and triangulated keypoints), reused by later
+    /// plans until another frame is fused: planning every task of an object extracts once.
+    pub perception: Option<CachedPerception>,
+}
+
+/// A perception and what it was computed from.
+pub struct CachedPerception {
+    /// `frames_fused` when it was extracted.
+    pub frames_fused: u32,
+    /// The extraction's sampling seed.
+    pub seed: u64,
+    /// The result.
+    pub perception: Arc<Perception>,
+}
+
+impl CachedPerception {
+    /// Approximate bytes held: mesh, per-vertex sigma and surface points.
+    pub fn memory_bytes(&self) -> usize {
+        let e = &self.perception.extraction;
+        e.mesh.vertices.len() * (24 + 8) + e.mesh.triangles.len() * 12 + e.surface.len() * 72
+    }
 }
 
 impl Session {
-    /// Bytes held: the grid and the observations.
+    /// Bytes held: the grid, the observations and the cached perception.
     pub fn memory_bytes(&self) -> usize {
-        self.grid.memory_bytes() + self.observation_bytes()
+        self.grid.memory_bytes()
+            + self.observation_bytes()
+            + self
+                .perception
+                .as_ref()
+                .map_or(0, CachedPerception::memory_bytes)
     }
 
     /// Bytes held besides the grid.

@@ -10,7 +10,7 @@ use crate::robot::Reachability;
 use crate::service::artefacts;
 use crate::service::errors::ServiceError;
 use crate::service::proto::v1 as pb;
-use crate::service::session::{KeypointView, PlanSummary, Session};
+use crate::service::session::{CachedPerception, KeypointView, PlanSummary, Session};
 use crate::service::sessions::lock;
 use crate::service::{convert, metrics};
 use crate::task_model::{Exemplar, ResolvedModel};
@@ -200,21 +200,38 @@ impl App {
         } else {
             Some(registry.resolve(&class.name, &req.task)?)
         };
-        let frames = session.keypoint_frames();
-        let extract = ExtractConfig {
-            seed: req.seed,
-            ..ExtractConfig::default()
-        };
         let start = Instant::now();
-        let perception = tracing::info_span!("perceive").in_scope(|| {
-            perceive(
-                &session.grid,
-                &frames,
-                &class,
-                &session.given_keypoints_3d,
-                &extract,
-            )
-        })?;
+        let cached = session
+            .perception
+            .as_ref()
+            .filter(|c| c.frames_fused == session.frames_fused && c.seed == req.seed)
+            .map(|c| c.perception.clone());
+        let reused = cached.is_some();
+        let perception = match cached {
+            Some(p) => p,
+            None => {
+                let frames = session.keypoint_frames();
+                let extract = ExtractConfig {
+                    seed: req.seed,
+                    ..ExtractConfig::default()
+                };
+                let fresh = Arc::new(tracing::info_span!("perceive").in_scope(|| {
+                    perceive(
+                        &session.grid,
+                        &frames,
+                        &class,
+                        &session.given_keypoints_3d,
+                        &extract,
+                    )
+                })?);
+                session.perception = Some(CachedPerception {
+                    frames_fused: session.frames_fused,
+                    seed: req.seed,
+                    perception: fresh.clone(),
+                });
+                fresh
+            }
+        };
         let perceive_ms = start.elapsed().as_secs_f64() * 1000.0;
         let scorer = resolved.as_ref().map(Scorer);
         let report = tracing::info_span!("plan_grasps").in_scope(|| {
@@ -229,7 +246,13 @@ impl App {
             )
         })?;
         let mut timings_ms = report.output.timings_ms.clone();
-        timings_ms.insert("perceive".into(), perceive_ms);
+        // "perceive_reused" marks a plan that took the session's last perception.
+        let stage = if reused {
+            "perceive_reused"
+        } else {
+            "perceive"
+        };
+        timings_ms.insert(stage.into(), perceive_ms);
         for (stage, ms) in &timings_ms {
             metrics::stage_ms(stage, *ms);
         }
