@@ -37,6 +37,26 @@ fn baseline() -> PlannerConfig {
     }
 }
 
+/// Plans on the table plane z = 0 with the stand-in arm; the input must be valid.
+fn plan_on_table(
+    surface: &Surface,
+    mesh: &TriMesh,
+    scores: Option<&[f64]>,
+    gripper: &Gripper,
+    config: &PlannerConfig,
+) -> PlanOutput {
+    plan(
+        surface,
+        mesh,
+        scores,
+        &Plane::table_z0(),
+        gripper,
+        &TableTopArm,
+        config,
+    )
+    .unwrap()
+}
+
 fn check_grasps(out: &PlanOutput, mesh: &TriMesh, gripper: &Gripper, config: &PlannerConfig) {
     let hand = HandGeometry::new(gripper);
     let parry = mesh.to_parry().unwrap();
@@ -69,16 +89,7 @@ fn box_grasps_are_opposite_faces_and_clear_everything() {
     let mesh = box_on_table([0.04, 0.06, 0.1], [0.0, 0.0]);
     let surface = sampled_surface(&mesh, 3000, 0.001, 1);
     let config = baseline();
-    let out = plan(
-        &surface,
-        &mesh,
-        None,
-        &Plane::table_z0(),
-        &panda(),
-        &TableTopArm,
-        &config,
-    )
-    .unwrap();
+    let out = plan_on_table(&surface, &mesh, None, &panda(), &config);
     assert!(!out.grasps.is_empty(), "dropped: {:?}", out.dropped);
     check_grasps(&out, &mesh, &panda(), &config);
     for g in &out.grasps {
@@ -112,33 +123,14 @@ fn wide_gripper_file_grasps_what_the_panda_hand_cannot() {
     let mesh = box_on_table([0.082, 0.082, 0.12], [0.0, 0.0]);
     let surface = sampled_surface(&mesh, 3000, 0.001, 2);
     let config = baseline();
-    let table = Plane::table_z0();
-    let with_panda = plan(
-        &surface,
-        &mesh,
-        None,
-        &table,
-        &panda(),
-        &TableTopArm,
-        &config,
-    )
-    .unwrap();
+    let with_panda = plan_on_table(&surface, &mesh, None, &panda(), &config);
     assert!(
         with_panda.grasps.is_empty(),
         "{:?}",
         with_panda.grasps.first()
     );
     assert!(with_panda.dropped.get("too_wide").copied().unwrap_or(0) > 0);
-    let with_wide = plan(
-        &surface,
-        &mesh,
-        None,
-        &table,
-        &wide(),
-        &TableTopArm,
-        &config,
-    )
-    .unwrap();
+    let with_wide = plan_on_table(&surface, &mesh, None, &wide(), &config);
     assert!(
         !with_wide.grasps.is_empty(),
         "dropped: {:?}",
@@ -165,17 +157,13 @@ fn task_scores_steer_the_contacts_and_the_baseline_ignores_them() {
         .iter()
         .map(|p| if p.z > 0.11 { 1.0 } else { 0.02 })
         .collect();
-    let table = Plane::table_z0();
-    let guided = plan(
+    let guided = plan_on_table(
         &surface,
         &mesh,
         Some(&scores),
-        &table,
         &panda(),
-        &TableTopArm,
         &PlannerConfig::default(),
-    )
-    .unwrap();
+    );
     let best = &guided.grasps[0];
     assert!(
         best.contacts.iter().all(|c| c.point.z > 0.11),
@@ -184,16 +172,7 @@ fn task_scores_steer_the_contacts_and_the_baseline_ignores_them() {
     );
     assert!((best.score.p3 - 1.0).abs() < 1e-12);
     check_grasps(&guided, &mesh, &panda(), &PlannerConfig::default());
-    let base = plan(
-        &surface,
-        &mesh,
-        Some(&scores),
-        &table,
-        &panda(),
-        &TableTopArm,
-        &baseline(),
-    )
-    .unwrap();
+    let base = plan_on_table(&surface, &mesh, Some(&scores), &panda(), &baseline());
     // The baseline scores on P1 and P2 only: renormalised weights, P3 reported but unweighted.
     let b = &base.grasps[0].score;
     let [w1, w2, _] = DEFAULT_WEIGHTS;
@@ -208,26 +187,8 @@ fn planning_is_deterministic_for_a_seed() {
         seed: 11,
         ..baseline()
     };
-    let a = plan(
-        &surface,
-        &mesh,
-        None,
-        &Plane::table_z0(),
-        &panda(),
-        &TableTopArm,
-        &config,
-    )
-    .unwrap();
-    let b = plan(
-        &surface,
-        &mesh,
-        None,
-        &Plane::table_z0(),
-        &panda(),
-        &TableTopArm,
-        &config,
-    )
-    .unwrap();
+    let a = plan_on_table(&surface, &mesh, None, &panda(), &config);
+    let b = plan_on_table(&surface, &mesh, None, &panda(), &config);
     assert_eq!(a.grasps, b.grasps);
     assert_eq!(a.dropped, b.dropped);
 }
