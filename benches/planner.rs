@@ -3,13 +3,16 @@
 //! rounds of local optimisation. Goal: median ≤ 20 ms on the 2-core dev machine. Two
 //! workloads side by side: an analytic mug-sized cylinder, and a cup fused from four noisy
 //! 640×360 views and scored by the shipped cup/handover model (what a session plans on).
+//! The fused cup is timed twice: with the surface indexed in every call (`plan`, a first
+//! plan), and on a `PlanningScene` indexed once (`plan_in_scene`, what a session's later
+//! plans and the evaluation's other models pay).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use keygrasp::eval::protocol::eval_render_config;
 use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig};
 use keygrasp::geometry::{Plane, Surface, TriMesh};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
-use keygrasp::grasp::{plan, Gripper, PlannerConfig};
+use keygrasp::grasp::{plan, plan_in_scene, Gripper, PlannerConfig, PlanningScene};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::sim::{render_scene, SceneSpec};
 use keygrasp::store::ModelStore;
@@ -79,6 +82,25 @@ fn bench_plan(c: &mut Criterion) {
         c.bench_function("plan_fused_cup_handover", |b| {
             b.iter(|| run(&surface, &mesh, &scores))
         });
+        // What a session's second plan costs: the scene is cached with its perception.
+        if let Ok(scene) = PlanningScene::new(&surface, &mesh, &table) {
+            let planned = plan_in_scene(&scene, &surface, Some(&scores), &gripper, &reach, &config);
+            if let Ok(out) = &planned {
+                eprintln!(
+                    "fused cup: {} grasps, dropped {:?}, stages {:?}",
+                    out.grasps.len(),
+                    out.dropped,
+                    out.timings_ms
+                );
+            }
+            c.bench_function("plan_in_scene_fused_cup_handover", |b| {
+                b.iter(|| {
+                    plan_in_scene(&scene, &surface, Some(&scores), &gripper, &reach, &config)
+                        .map(|out| out.grasps.len())
+                        .unwrap_or(0)
+                })
+            });
+        }
     }
     c.bench_function("plan_135_candidates_plus_optimisation", |b| {
         b.iter(|| run(&surface, &mesh, &scores))

@@ -6,7 +6,7 @@ mod panda_common;
 use keygrasp::fusion::Extraction;
 use keygrasp::geometry::{Plane, Point3};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
-use keygrasp::grasp::{Gripper, PlannerConfig};
+use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
 use keygrasp::keypoints::{Keypoints3d, Triangulation};
 use keygrasp::pipeline::plan::{plan, PipelineError, TaskScorer};
 use keygrasp::robot::Reachability;
@@ -49,6 +49,8 @@ fn setup() -> (Extraction, Gripper, Reachability) {
 #[test]
 fn task_model_steers_the_plan_and_is_reported() {
     let (extraction, gripper, reach) = setup();
+    let scene =
+        PlanningScene::new(&extraction.surface, &extraction.mesh, &Plane::table_z0()).unwrap();
     let keypoints = Triangulation {
         keypoints: [("top".to_string(), Point3::new(0.0, 0.0, 0.18))].into(),
         ..Default::default()
@@ -58,7 +60,7 @@ fn task_model_steers_the_plan_and_is_reported() {
         &extraction,
         &keypoints,
         Some(&NearTop),
-        &Plane::table_z0(),
+        &scene,
         &gripper,
         &reach,
         &config,
@@ -89,7 +91,7 @@ fn task_model_steers_the_plan_and_is_reported() {
         &extraction,
         &keypoints,
         None,
-        &Plane::table_z0(),
+        &scene,
         &gripper,
         &reach,
         &baseline,
@@ -101,12 +103,14 @@ fn task_model_steers_the_plan_and_is_reported() {
 #[test]
 fn missing_keypoint_and_missing_model_are_errors_that_say_so() {
     let (extraction, gripper, reach) = setup();
+    let scene =
+        PlanningScene::new(&extraction.surface, &extraction.mesh, &Plane::table_z0()).unwrap();
     let none = Triangulation::default();
     let err = plan(
         &extraction,
         &none,
         Some(&NearTop),
-        &Plane::table_z0(),
+        &scene,
         &gripper,
         &reach,
         &PlannerConfig::default(),
@@ -118,7 +122,7 @@ fn missing_keypoint_and_missing_model_are_errors_that_say_so() {
         &extraction,
         &none,
         None,
-        &Plane::table_z0(),
+        &scene,
         &gripper,
         &reach,
         &PlannerConfig::default(),

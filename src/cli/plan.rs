@@ -7,7 +7,7 @@ use anyhow::{bail, Context};
 use keygrasp::capture::Capture;
 use keygrasp::fusion::{reconstruct, ExtractConfig, Extraction, FusionConfig};
 use keygrasp::geometry::Plane;
-use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig};
+use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig, PlanningScene};
 use keygrasp::keypoints::{triangulate, ClassDef, TriangulationConfig};
 use keygrasp::pipeline::plan::{plan, PlanReport, TaskScorer};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
@@ -106,15 +106,23 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         seed: args.seed,
         ..PlannerConfig::default()
     };
-    let report = plan(
+    let indexing = std::time::Instant::now();
+    let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+    let setup_ms = indexing.elapsed().as_secs_f64() * 1e3;
+    let mut report = plan(
         &extraction,
         &keypoints,
         scorer.as_deref(),
-        &table,
+        &scene,
         &gripper,
         &reach,
         &config,
     )?;
+    // Indexing the surface for the planner, as `grasp::plan` reports it.
+    report
+        .output
+        .timings_ms
+        .insert("setup".to_string(), setup_ms);
     if let Some(png) = &args.png {
         write_png(png, &extraction, &report, &gripper, class)?;
     }

@@ -15,7 +15,7 @@ use super::EvalError;
 use crate::camera::Intrinsics;
 use crate::fusion::{ExtractConfig, FusionConfig};
 use crate::geometry::{Plane, Point3};
-use crate::grasp::{Gripper, PlannerConfig};
+use crate::grasp::{Gripper, PlannerConfig, PlanningScene};
 use crate::keypoints::{ClassDef, Keypoints3d};
 use crate::pipeline::perceive::{perceive_frames, Perception};
 use crate::pipeline::plan::{plan, TaskScorer};
@@ -198,6 +198,9 @@ impl Bench<'_> {
             .table
             .unwrap_or_else(Plane::table_z0);
         let judge = Judge::new(object, &table, self.gripper, self.judge.clone())?;
+        // Indexed once for every model planned on this capture.
+        let extraction = &perceived.perception.extraction;
+        let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table);
         let mut results = Vec::new();
         for kind in models {
             let resolved = match kind {
@@ -223,18 +226,21 @@ impl Bench<'_> {
                 suits: BTreeMap::new(),
                 suit_reasons: BTreeMap::new(),
             };
-            let report = plan(
-                &perceived.perception.extraction,
-                &perceived.perception.keypoints,
-                scorer.as_ref().map(|s| s as &dyn TaskScorer),
-                &table,
-                self.gripper,
-                self.reach,
-                &config,
-            );
+            let report = scene.as_ref().map_err(|e| e.to_string()).and_then(|scene| {
+                plan(
+                    &perceived.perception.extraction,
+                    &perceived.perception.keypoints,
+                    scorer.as_ref().map(|s| s as &dyn TaskScorer),
+                    scene,
+                    self.gripper,
+                    self.reach,
+                    &config,
+                )
+                .map_err(|e| e.to_string())
+            });
             let best = match report {
                 Err(e) => {
-                    trial.planning_failure = Some(e.to_string());
+                    trial.planning_failure = Some(e);
                     None
                 }
                 Ok(r) => match r.output.grasps.first() {

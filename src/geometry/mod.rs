@@ -10,12 +10,14 @@
 
 mod mesh;
 pub mod neighbours;
+mod obb;
 pub mod ply;
 mod pose;
 mod surface;
 pub mod variation;
 
 pub use mesh::{MeshError, TriMesh};
+pub use obb::OrientedBox;
 pub use pose::{pose_from_parts, pose_to_parts, PoseError, PoseJson};
 pub use surface::{Surface, SurfaceError};
 

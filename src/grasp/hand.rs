@@ -1,10 +1,10 @@
 //! The hand's collision geometry placed at a TCP pose and opening: boxes against the table
-//! plane (exactly, by their corners) and against the reconstructed mesh (parry).
+//! plane (exactly, by their corners) and against the reconstructed mesh (its BVH, with the
+//! box–triangle test of `geometry::OrientedBox`).
 
 use super::gripper::{BoxSpec, Gripper};
-use crate::geometry::{Isometry3, Plane, Point3, Vector3};
+use crate::geometry::{Isometry3, OrientedBox, Plane, Point3, Vector3};
 use nalgebra::Translation3;
-use parry3d_f64::query;
 use parry3d_f64::shape::{Cuboid, TriMesh as ParryMesh};
 
 /// The gripper's boxes as parry shapes with their poses in the TCP frame.
@@ -73,16 +73,20 @@ impl HandGeometry {
     }
 
     /// True when any box overlaps the mesh surface. A box entirely inside a closed mesh is
-    /// not detected; the closing rays reject poses that start inside the object.
+    /// not detected; the closing rays reject poses that start inside the object. The
+    /// fingers are tested before the palm: they are the boxes next to the surface.
     pub fn hits_mesh(&self, world_from_tcp: &Isometry3, opening_m: f64, mesh: &ParryMesh) -> bool {
-        let identity = Isometry3::identity();
         self.boxes_at(opening_m)
             .iter()
+            .rev()
             .any(|(tcp_from_box, shape)| {
-                let world_from_box = world_from_tcp * tcp_from_box;
-                // Cuboid–triangle-mesh intersection is supported by parry's default dispatcher;
-                // treat an unsupported pair as a collision rather than silently passing it.
-                query::intersection_test(&world_from_box, shape, &identity, mesh).unwrap_or(true)
+                let obb = OrientedBox::new(&(world_from_tcp * tcp_from_box), shape.half_extents);
+                mesh.bvh()
+                    .leaves(|node| obb.may_overlap_aabb(&node.mins(), &node.maxs()))
+                    .any(|leaf| {
+                        let t = mesh.triangle(leaf);
+                        obb.overlaps_triangle(&t.a, &t.b, &t.c)
+                    })
             })
     }
 }

@@ -36,6 +36,7 @@
 pub mod analytic;
 mod candidates;
 mod closing;
+mod config;
 mod criteria;
 mod gripper;
 mod hand;
@@ -43,16 +44,19 @@ mod json;
 mod optimise;
 mod planner;
 mod sampling;
+mod scene;
 mod support;
 
 pub use candidates::{advanced, candidate_start, closing_axes, ClosingAxis};
 pub use closing::{close_fingers, CloseFailure, ClosedGrasp};
+pub use config::{PlannerConfig, DEFAULT_WEIGHTS};
 pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;
 pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
-pub use planner::{plan, ArmReach, DropReason, PlannerConfig, DEFAULT_WEIGHTS};
+pub use planner::{plan, plan_in_scene, ArmReach, DropReason};
 pub use sampling::sample_without_replacement;
+pub use scene::PlanningScene;
 pub use support::{table_walls, ClosingMesh};
 
 use crate::geometry::{Isometry3, Point3, Vector3};

@@ -8,9 +8,8 @@ use super::gripper::Gripper;
 use super::hand::HandGeometry;
 use super::optimise::optimise;
 use super::sampling::sample_without_replacement;
-use super::support::ClosingMesh;
-use super::{Contact, Grasp, GraspError, PlanOutput, Score};
-use crate::geometry::neighbours::PointIndex;
+use super::scene::PlanningScene;
+use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -76,128 +75,16 @@ impl From<CloseFailure> for DropReason {
     }
 }
 
-/// Planner settings; the defaults are the paper's (sec. III-B, III-D) where it gives them.
-#[derive(Debug, Clone, PartialEq)]
-pub struct PlannerConfig {
-    /// Starting points sampled on the surface (45).
-    pub samples: usize,
-    /// Hand rotations about the closing axis per starting point, degrees (0, ±20).
-    pub rotations_deg: Vec<f64>,
-    /// Weights (w1, w2, w3) of P1, P2, P3 in eq. 2; must sum to 1.
-    pub weights: [f64; 3],
-    /// θ of eq. 3: the friction cone's full aperture, radians (0.54).
-    pub friction_cone_rad: f64,
-    /// c_max of eq. 4, metres (0.005).
-    pub c_max_m: f64,
-    /// The paper's baseline: uniform sampling, P1 and P2 only.
-    pub baseline: bool,
-    /// Most grasps returned.
-    pub max_grasps: usize,
-    /// Rounds of local optimisation (3).
-    pub optimise_rounds: usize,
-    /// First round's rotation step, degrees (15).
-    pub optimise_rotation_deg: f64,
-    /// First round's position step, metres (0.005).
-    pub optimise_position_m: f64,
-    /// Gap left between each pad and the surface in the opening before closing, metres.
-    pub approach_clearance_m: f64,
-    /// The least gap per side that must fit within the opening range, metres.
-    pub min_clearance_m: f64,
-    /// How far every hand box must stay above the table, metres.
-    pub table_clearance_m: f64,
-    /// Pre-grasp retreat along −z of the TCP, metres (0.10).
-    pub pregrasp_retreat_m: f64,
-    /// Spacing of the depths each candidate is tried at along its approach, metres.
-    pub depth_step_m: f64,
-    /// Deepest advance beyond the sampled point, metres (0 = the paper's single depth).
-    pub max_depth_m: f64,
-    /// Seed of the sampler.
-    pub seed: u64,
-}
-
-impl Default for PlannerConfig {
-    fn default() -> Self {
-        PlannerConfig {
-            samples: 45,
-            rotations_deg: vec![0.0, 20.0, -20.0],
-            weights: DEFAULT_WEIGHTS,
-            friction_cone_rad: 0.54,
-            c_max_m: 0.005,
-            baseline: false,
-            max_grasps: 10,
-            optimise_rounds: 3,
-            optimise_rotation_deg: 15.0,
-            optimise_position_m: 0.005,
-            approach_clearance_m: 0.005,
-            min_clearance_m: 0.001,
-            table_clearance_m: 0.002,
-            pregrasp_retreat_m: 0.10,
-            depth_step_m: 0.004,
-            max_depth_m: 0.028,
-            seed: 0,
-        }
-    }
-}
-
-/// Default weights of (P1, P2, P3). The task term carries the most weight so that the
-/// optimiser cannot trade the task region for a slightly better contact angle; P1 and P2
-/// still rank grasps within the region. See the planner tests on unseen instances.
-pub const DEFAULT_WEIGHTS: [f64; 3] = [0.25, 0.15, 0.6];
-
-impl PlannerConfig {
-    /// Checks the settings and returns the effective weights (renormalised for the baseline).
-    pub fn effective_weights(&self) -> Result<Weights, GraspError> {
-        let bad = |m: &str| Err(GraspError::InvalidConfig(m.to_string()));
-        if self.samples == 0 {
-            return bad("samples must be at least 1");
-        }
-        if self.rotations_deg.is_empty() || self.rotations_deg.iter().any(|r| !r.is_finite()) {
-            return bad("rotations_deg must hold at least one finite angle");
-        }
-        if !(self.friction_cone_rad > 0.0 && self.friction_cone_rad < std::f64::consts::PI) {
-            return bad("friction_cone_rad must be in (0, π)");
-        }
-        if !(self.c_max_m > 0.0 && self.c_max_m.is_finite()) {
-            return bad("c_max_m must be positive");
-        }
-        if self.max_grasps == 0 {
-            return bad("max_grasps must be at least 1");
-        }
-        let lengths = [
-            self.optimise_position_m,
-            self.approach_clearance_m,
-            self.min_clearance_m,
-            self.table_clearance_m,
-            self.pregrasp_retreat_m,
-            self.optimise_rotation_deg,
-            self.depth_step_m,
-            self.max_depth_m,
-        ];
-        if lengths.iter().any(|v| !(v.is_finite() && *v >= 0.0)) {
-            return bad("steps, clearances and the retreat must be finite and non-negative");
-        }
-        if self.max_depth_m > 0.0 && self.depth_step_m <= 0.0 {
-            return bad("depth_step_m must be positive when max_depth_m is");
-        }
-        let weights = Weights::new(self.weights)?;
-        if self.baseline {
-            weights.baseline()
-        } else {
-            Ok(weights)
-        }
-    }
-}
-
 /// Everything one candidate evaluation needs, shared read-only across threads.
 struct Context<'a> {
     surface: &'a Surface,
     scores: Option<&'a [f64]>,
-    index: PointIndex,
-    /// The reconstruction and its completion down to the table (see `support`).
-    mesh: ClosingMesh,
+    /// The surface's kd-tree, and the reconstruction completed down to the table.
+    scene: &'a PlanningScene,
     gripper: &'a Gripper,
     hand: HandGeometry,
-    table: &'a Plane,
+    /// The world's up, from the robot's base.
+    up: Vector3,
     reach: &'a dyn ArmReach,
     config: &'a PlannerConfig,
     weights: Weights,
@@ -224,7 +111,7 @@ impl Context<'_> {
         let cfg = self.config;
         let closed = close_fingers(
             pose,
-            &self.mesh,
+            &self.scene.mesh,
             self.gripper,
             cfg.approach_clearance_m,
             cfg.min_clearance_m,
@@ -232,7 +119,7 @@ impl Context<'_> {
         let tcp = closed.world_from_tcp;
         if self
             .hand
-            .table_clearance_m(&tcp, closed.opening_m, self.table)
+            .table_clearance_m(&tcp, closed.opening_m, &self.scene.table)
             < cfg.table_clearance_m
         {
             return Err(DropReason::TableCollision);
@@ -246,7 +133,11 @@ impl Context<'_> {
             return Err(DropReason::UnobservedContact);
         }
         for (point, push) in closed.contact_points.iter().zip([-y, y]) {
-            let (i, _) = self.index.nearest(point).ok_or(DropReason::NoContact)?;
+            let (i, _) = self
+                .scene
+                .index
+                .nearest(point)
+                .ok_or(DropReason::NoContact)?;
             let normal = self
                 .pad_normal(point, &push)
                 .unwrap_or(self.surface.normals[i]);
@@ -293,7 +184,8 @@ impl Context<'_> {
     /// are left out.
     fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
         let radius_m = PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m);
-        self.index
+        self.scene
+            .index
             .within(contact, radius_m)
             .iter()
             .map(|&(j, _)| self.surface.normals[j])
@@ -305,7 +197,7 @@ impl Context<'_> {
     /// The expensive checks of a scored pose: the hand against the object, then the arm.
     fn finish(&self, scored: Scored) -> Result<Grasp, DropReason> {
         let mut grasp = scored.grasp;
-        if self.mesh.parts().any(|(part, _)| {
+        if self.scene.mesh.parts().any(|(part, _)| {
             self.hand
                 .hits_mesh(&grasp.world_from_tcp, scored.opening_m, part)
         }) {
@@ -325,8 +217,8 @@ impl Context<'_> {
         let cfg = self.config;
         let clearance_m =
             self.hand
-                .table_clearance_m(start, self.gripper.opening_max_m, self.table);
-        let descent_per_m = -(start.rotation * Vector3::z()).dot(&self.table.normal);
+                .table_clearance_m(start, self.gripper.opening_max_m, &self.scene.table);
+        let descent_per_m = -(start.rotation * Vector3::z()).dot(&self.scene.table.normal);
         if descent_per_m <= 1e-6 {
             return cfg.max_depth_m;
         }
@@ -338,6 +230,45 @@ impl Context<'_> {
     /// Close, check and score a pose: the path of optimiser moves.
     fn evaluate(&self, pose: &Isometry3) -> Result<Grasp, DropReason> {
         self.finish(self.score(pose)?)
+    }
+
+    /// Candidate `i` of the sampled starts turned by `rotation_rad` (sec. III-D): its closing
+    /// axes, each at the depths the table allows, and the best of those poses.
+    fn candidate(&self, i: usize, rotation_rad: f64) -> Result<Grasp, DropReason> {
+        let point = &self.surface.points[i];
+        let normal = self
+            .pad_normal(point, &-self.surface.normals[i])
+            .unwrap_or(self.surface.normals[i]);
+        let mut poses = Vec::new();
+        let mut first_failure = None;
+        let axes = closing_axes(
+            point,
+            &normal,
+            &self.up,
+            &self.scene.index,
+            &self.surface.points,
+        );
+        for axis in axes {
+            match candidate_start(
+                point,
+                &axis,
+                rotation_rad,
+                &self.up,
+                &self.scene.mesh,
+                self.gripper,
+            ) {
+                Ok(start) => poses.extend(advanced(
+                    &start,
+                    self.config.depth_step_m,
+                    self.depth_limit_m(&start),
+                )),
+                Err(e) => first_failure = first_failure.or(Some(DropReason::from(e))),
+            }
+        }
+        if poses.is_empty() {
+            return Err(first_failure.unwrap_or(DropReason::NoContact));
+        }
+        self.best_of(&poses)
     }
 
     /// The best grasp among a candidate's depths: all are scored, then the expensive checks
@@ -383,12 +314,12 @@ fn validate_scores(scores: &[f64], surface: &Surface) -> Result<(), GraspError> 
     Ok(())
 }
 
-/// Plans grasps on a recovered surface (sec. III-D).
+/// Plans grasps on a recovered surface (sec. III-D), indexing it first: [`plan_in_scene`]
+/// on a fresh [`PlanningScene`], with the indexing reported as the `setup` stage.
 ///
 /// `mesh` is the extraction's mesh the fingers close on; `task_scores` holds T_i per surface
 /// point (required unless `config.baseline`; in baseline mode they only fill in `p3` for
-/// comparison). Candidates are evaluated in parallel and collected in sampling order, so the
-/// result depends only on the inputs and `config.seed`.
+/// comparison).
 pub fn plan(
     surface: &Surface,
     mesh: &TriMesh,
@@ -398,9 +329,33 @@ pub fn plan(
     reach: &dyn ArmReach,
     config: &PlannerConfig,
 ) -> Result<PlanOutput, GraspError> {
+    let t_setup = Instant::now();
+    // Settings first: a bad request should not pay for the indexing.
+    config.effective_weights()?;
+    let scene = PlanningScene::new(surface, mesh, table)?;
+    let setup_ms = ms(t_setup);
+    let mut output = plan_in_scene(&scene, surface, task_scores, gripper, reach, config)?;
+    output.timings_ms.insert("setup".to_string(), setup_ms);
+    if let Some(total) = output.timings_ms.get_mut("total") {
+        *total += setup_ms;
+    }
+    Ok(output)
+}
+
+/// Plans grasps on a surface already indexed in `scene` (which must have been built over
+/// `surface`). Candidates are evaluated in parallel and collected in sampling order, so the
+/// result depends only on the inputs and `config.seed`.
+pub fn plan_in_scene(
+    scene: &PlanningScene,
+    surface: &Surface,
+    task_scores: Option<&[f64]>,
+    gripper: &Gripper,
+    reach: &dyn ArmReach,
+    config: &PlannerConfig,
+) -> Result<PlanOutput, GraspError> {
     let t_start = Instant::now();
     let weights = config.effective_weights()?;
-    surface.validate()?;
+    scene.check_surface(surface)?;
     gripper.validate()?;
     if let Some(s) = task_scores {
         validate_scores(s, surface)?;
@@ -424,22 +379,17 @@ pub fn plan(
     }
     let sampling_ms = ms(t_sample);
 
-    let up = reach.world_from_base().rotation * Vector3::z();
-    let t_setup = Instant::now();
     let ctx = Context {
         surface,
         scores: task_scores,
-        index: PointIndex::new(&surface.points),
-        mesh: ClosingMesh::new(mesh, table)?,
+        scene,
         gripper,
         hand: HandGeometry::new(gripper),
-        table,
+        up: reach.world_from_base().rotation * Vector3::z(),
         reach,
         config,
         weights,
     };
-
-    let setup_ms = ms(t_setup);
 
     // Candidates: every start × every rotation, in a fixed order.
     let t_candidates = Instant::now();
@@ -454,28 +404,7 @@ pub fn plan(
         .collect();
     let results: Vec<Result<Grasp, DropReason>> = jobs
         .par_iter()
-        .map(|&(i, rotation_rad)| {
-            let point = &surface.points[i];
-            let normal = ctx
-                .pad_normal(point, &-surface.normals[i])
-                .unwrap_or(surface.normals[i]);
-            let mut poses = Vec::new();
-            let mut first_failure = None;
-            for axis in closing_axes(point, &normal, &up, &ctx.index, &surface.points) {
-                match candidate_start(point, &axis, rotation_rad, &up, &ctx.mesh, gripper) {
-                    Ok(start) => poses.extend(advanced(
-                        &start,
-                        config.depth_step_m,
-                        ctx.depth_limit_m(&start),
-                    )),
-                    Err(e) => first_failure = first_failure.or(Some(DropReason::from(e))),
-                }
-            }
-            if poses.is_empty() {
-                return Err(first_failure.unwrap_or(DropReason::NoContact));
-            }
-            ctx.best_of(&poses)
-        })
+        .map(|&(i, rotation_rad)| ctx.candidate(i, rotation_rad))
         .collect();
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();
     let mut valid: Vec<Grasp> = Vec::new();
@@ -505,8 +434,6 @@ pub fn plan(
 
     let mut timings_ms = BTreeMap::new();
     timings_ms.insert("sampling".to_string(), sampling_ms);
-    // Completing the mesh to the table, its BVH and the kd-tree of the surface points.
-    timings_ms.insert("setup".to_string(), setup_ms);
     timings_ms.insert("candidates".to_string(), candidates_ms);
     timings_ms.insert("optimisation".to_string(), optimise_ms);
     timings_ms.insert("total".to_string(), ms(t_start));

@@ -1,14 +1,15 @@
 //! `pipeline::plan`: the one core call that turns a perceived object into ranked grasps
 //! (sec. III-D), shared by the CLI, the service and the evaluation. A plain function of
-//! values: the recovered surface and keypoints, the task model (or the baseline), the table,
-//! the gripper, the arm and the planner's settings.
+//! values: the recovered surface and keypoints, the surface's planning indexes (built once
+//! per perception, see `grasp::PlanningScene`), the task model (or the baseline), the
+//! gripper, the arm and the planner's settings.
 //!
 //! The task model enters through [`TaskScorer`], so this call does not care whether the
 //! model is the class's own or borrowed (H2); `task_model::ResolvedModel` implements it.
 
 use crate::fusion::Extraction;
-use crate::geometry::{Plane, Point3};
-use crate::grasp::{self, ArmReach, GraspError, Gripper, PlanOutput, PlannerConfig};
+use crate::geometry::Point3;
+use crate::grasp::{self, ArmReach, GraspError, Gripper, PlanOutput, PlannerConfig, PlanningScene};
 use crate::keypoints::{Keypoints3d, Triangulation};
 use std::time::Instant;
 
@@ -75,7 +76,7 @@ pub struct PlanReport {
     pub task_scores: Option<Vec<f64>>,
 }
 
-/// Plans grasps for a perceived object.
+/// Plans grasps for a perceived object; `scene` indexes `extraction`'s surface and mesh.
 ///
 /// With `config.baseline` the model is optional: when given, its scores are computed and
 /// reported in `p3` (but not used), so the baseline and the task-guided plan of one capture
@@ -84,7 +85,7 @@ pub fn plan(
     extraction: &Extraction,
     keypoints: &Triangulation,
     model: Option<&dyn TaskScorer>,
-    table: &Plane,
+    scene: &PlanningScene,
     gripper: &Gripper,
     reach: &dyn ArmReach,
     config: &PlannerConfig,
@@ -115,11 +116,10 @@ pub fn plan(
         }
     };
     let scoring_ms = started.elapsed().as_secs_f64() * 1e3;
-    let mut output = grasp::plan(
+    let mut output = grasp::plan_in_scene(
+        scene,
         &extraction.surface,
-        &extraction.mesh,
         scores.as_deref(),
-        table,
         gripper,
         reach,
         config,

@@ -9,6 +9,7 @@
 use crate::camera::{DepthImage, Frame, Intrinsics, Keypoint2d};
 use crate::fusion::PsdfGrid;
 use crate::geometry::{Isometry3, Plane, Point3};
+use crate::grasp::PlanningScene;
 use crate::pipeline::perceive::Perception;
 use std::collections::BTreeMap;
 use std::sync::Arc;
@@ -102,13 +103,19 @@ pub struct CachedPerception {
     pub seed: u64,
     /// The result.
     pub perception: Arc<Perception>,
+    /// Its surface indexed for the planner against the session's table.
+    pub scene: Arc<PlanningScene>,
 }
 
 impl CachedPerception {
-    /// Approximate bytes held: mesh, per-vertex sigma and surface points.
+    /// Approximate bytes held: mesh, per-vertex sigma, surface points and the planner's
+    /// indexes.
     pub fn memory_bytes(&self) -> usize {
         let e = &self.perception.extraction;
-        e.mesh.vertices.len() * (24 + 8) + e.mesh.triangles.len() * 12 + e.surface.len() * 72
+        e.mesh.vertices.len() * (24 + 8)
+            + e.mesh.triangles.len() * 12
+            + e.surface.len() * 72
+            + self.scene.memory_bytes()
     }
 }
 

@@ -3,7 +3,7 @@
 
 use super::{App, RecentPlan};
 use crate::fusion::ExtractConfig;
-use crate::grasp::PlannerConfig;
+use crate::grasp::{PlannerConfig, PlanningScene};
 use crate::pipeline::perceive::perceive;
 use crate::pipeline::plan::{plan as pipeline_plan, TaskScorer};
 use crate::robot::Reachability;
@@ -205,10 +205,10 @@ impl App {
             .perception
             .as_ref()
             .filter(|c| c.frames_fused == session.frames_fused && c.seed == req.seed)
-            .map(|c| c.perception.clone());
+            .map(|c| (c.perception.clone(), c.scene.clone()));
         let reused = cached.is_some();
-        let perception = match cached {
-            Some(p) => p,
+        let (perception, scene) = match cached {
+            Some(cached) => cached,
             None => {
                 let frames = session.keypoint_frames();
                 let extract = ExtractConfig {
@@ -224,12 +224,19 @@ impl App {
                         &extract,
                     )
                 })?);
+                let extraction = &fresh.extraction;
+                let scene = Arc::new(PlanningScene::new(
+                    &extraction.surface,
+                    &extraction.mesh,
+                    &session.table,
+                )?);
                 session.perception = Some(CachedPerception {
                     frames_fused: session.frames_fused,
                     seed: req.seed,
                     perception: fresh.clone(),
+                    scene: scene.clone(),
                 });
-                fresh
+                (fresh, scene)
             }
         };
         let perceive_ms = start.elapsed().as_secs_f64() * 1000.0;
@@ -239,7 +246,7 @@ impl App {
                 &perception.extraction,
                 &perception.keypoints,
                 scorer.as_ref().map(|s| s as &dyn TaskScorer),
-                &session.table,
+                &scene,
                 &gripper,
                 &reach,
                 &config,
