@@ -41,6 +41,8 @@ pub struct ClosedGrasp {
     /// Whether each contact is on observed surface (not a wall of the table completion),
     /// same order.
     pub contacts_observed: [bool; 2],
+    /// Outward normal of the triangle each pad touched, same order.
+    pub touched_normals: [Vector3; 2],
 }
 
 /// Width of the object along `y` at `point`, metres: the distance from `point` back to the
@@ -82,6 +84,8 @@ fn inside_or_open(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3) -> CloseFa
 #[derive(Debug, Clone, Copy)]
 struct Hit {
     toi_m: f64,
+    /// Outward normal of the triangle hit.
+    normal: Vector3,
     /// True when the ray met a wall of the table completion, not the observed mesh.
     on_wall: bool,
     /// True when the ray met the outside of the surface (triangle normal against the ray).
@@ -97,15 +101,16 @@ fn first_hit(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> 
         .filter_map(|(part, on_wall)| {
             let (triangle, hit) =
                 CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, max_m, false)?;
-            let front = part
+            let normal = part
                 .triangle(triangle)
                 .normal()
-                .map(|n| n.dot(dir) < 0.0)
-                .unwrap_or(true);
+                .map(|n| n.into_inner())
+                .unwrap_or(-dir);
             Some(Hit {
                 toi_m: hit.time_of_impact,
+                normal,
+                front: normal.dot(dir) < 0.0,
                 on_wall,
-                front,
             })
         })
         .min_by(|a, b| a.toi_m.total_cmp(&b.toi_m))
@@ -126,7 +131,7 @@ fn pad_hit(
     dir_tcp: &Vector3,
     max_m: f64,
     gripper: &Gripper,
-) -> Result<(f64, Point3, bool), CloseFailure> {
+) -> Result<(f64, Point3, bool, Vector3), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
     let hits: Vec<(Point3, Hit)> = gripper
         .pad_ray_offsets()
@@ -152,7 +157,12 @@ fn pad_hit(
             .copied()
             .unwrap_or((origin, first))
     };
-    Ok((first.toi_m, at_origin + dir * at.toi_m, !at.on_wall))
+    Ok((
+        first.toi_m,
+        at_origin + dir * at.toi_m,
+        !at.on_wall,
+        at.normal,
+    ))
 }
 
 /// Closes both pads from the full opening at `world_from_tcp` until they touch `mesh`, and
@@ -166,7 +176,7 @@ pub fn close_fingers(
     min_clearance_m: f64,
 ) -> Result<ClosedGrasp, CloseFailure> {
     let full_m = gripper.opening_max_m;
-    let (t_plus, c_plus, seen_plus) = pad_hit(
+    let (t_plus, c_plus, seen_plus, n_plus) = pad_hit(
         mesh,
         world_from_tcp,
         full_m / 2.0,
@@ -174,7 +184,7 @@ pub fn close_fingers(
         full_m,
         gripper,
     )?;
-    let (t_minus, c_minus, seen_minus) = pad_hit(
+    let (t_minus, c_minus, seen_minus, n_minus) = pad_hit(
         mesh,
         world_from_tcp,
         -full_m / 2.0,
@@ -203,5 +213,6 @@ pub fn close_fingers(
         opening_m: (contact_width_m + 2.0 * clearance_m).min(full_m),
         contact_points: [c_plus, c_minus],
         contacts_observed: [seen_plus, seen_minus],
+        touched_normals: [n_plus, n_minus],
     })
 }

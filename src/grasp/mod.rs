@@ -10,8 +10,11 @@
 //!   to touch decides the contact. The TCP is then re-centred between the two contacts, as the
 //!   coupled jaws of a real hand would push the object (or the arm would follow).
 //! - **What the fingers close on.** The reconstruction's underside is never observed, so the
-//!   mesh is completed down to the table under its lower rims (`support`); contacts on that
-//!   completion are rejected, since nothing was seen there.
+//!   mesh is completed down to the table under its lower rims (`support`). A contact on
+//!   that completion counts only in its top band, within 6 mm of seen surface, with the
+//!   seen surface's normal made level; deeper, nothing was seen and the pose is dropped.
+//!   Thin parts (a 6 mm shaft, a spoon's 3–7 mm handle) are seen only above their widest
+//!   line, so without the band their grasps always touched the completion.
 //! - **Candidates.** Level closing axes, a second axis across the surface's footprint, and
 //!   several depths along the approach per candidate (`candidates`): the paper's single pose
 //!   per sample closes, on a tabletop object, through the table or the unseen underside.

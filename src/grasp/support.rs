@@ -13,7 +13,7 @@
 //! the observed mesh lies straight below it. The second test leaves holes in a side wall
 //! alone: a wall dropped from a hole's upper edge would stand proud of a tapered cup's lower
 //! body and catch the finger first. Contacts on a wall are not observed data: the planner
-//! rejects them.
+//! accepts them only in the wall's top band, right under a seen rim.
 
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{MeshError, Plane, Point3, TriMesh};
