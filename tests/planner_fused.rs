@@ -61,3 +61,86 @@ fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     }
     assert!(stable >= 2, "only {stable} of 3 grasps held");
 }
+
+/// The parts each finger touched (from the judge's ground-truth contacts) of the best grasp
+/// planned by `model` on `n` unseen scenes of `class`; `None` where no grasp was planned.
+fn landing_parts(class: &str, model: ModelKind, seed: u64, n: usize) -> Vec<Option<Vec<String>>> {
+    let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
+    let registry = ModelRegistry::load(&store).unwrap();
+    let (gripper, reach) = panda_common::panda();
+    let bench = Bench {
+        registry: &registry,
+        gripper: &gripper,
+        reach: &reach,
+        planner: PlannerConfig::default(),
+        judge: JudgeConfig::default(),
+        render: eval_render_config(),
+    };
+    (0..n)
+        .map(|index| {
+            let spec = trial_spec(class, index, seed, 1.0);
+            let trial = bench.run_trial(&spec, &[model.clone()], &[]).unwrap();
+            let result = &trial.models[0];
+            let parts = result.verdict.as_ref().map(|v| {
+                v.contacts
+                    .iter()
+                    .map(|c| c.part.clone())
+                    .collect::<Vec<_>>()
+            });
+            println!(
+                "{class} {} instance {} yaw {:.2}: parts {parts:?} stable {} failure {:?}",
+                result.model, trial.instance, trial.yaw_rad, result.stable, result.planning_failure
+            );
+            parts
+        })
+        .collect()
+}
+
+/// Where the planned grasps landed, with the scenes that got none left out.
+fn planned(landings: Vec<Option<Vec<String>>>) -> Vec<Vec<String>> {
+    let planned: Vec<Vec<String>> = landings.into_iter().flatten().collect();
+    assert!(
+        planned.len() >= 2,
+        "only {} of 3 scenes got a grasp",
+        planned.len()
+    );
+    planned
+}
+
+fn touches(parts: &[String], part: &str) -> bool {
+    parts.iter().any(|p| p == part)
+}
+
+#[test]
+fn screwdriver_handover_takes_the_shaft_and_the_baseline_the_handle() {
+    for parts in planned(landing_parts(
+        "screwdriver",
+        ModelKind::Task("handover".into()),
+        12,
+        3,
+    )) {
+        assert!(!touches(&parts, "handle"), "handover grasp on {parts:?}");
+        assert!(touches(&parts, "shaft"), "handover grasp on {parts:?}");
+    }
+    // Uniform sampling lands on the handle, the largest part: it does not follow the task.
+    for parts in planned(landing_parts("screwdriver", ModelKind::Baseline, 12, 3)) {
+        assert!(touches(&parts, "handle"), "baseline grasp on {parts:?}");
+    }
+}
+
+#[test]
+fn cup_handover_leaves_the_handle_free_and_pour_takes_it() {
+    for parts in planned(landing_parts(
+        "cup",
+        ModelKind::Task("handover".into()),
+        12,
+        3,
+    )) {
+        assert!(!touches(&parts, "handle"), "handover grasp on {parts:?}");
+    }
+    // At least one finger on the handle. The other finger sometimes lands inside the cup or
+    // on the body next to the handle, and such grasps do not hold (README, Known problems).
+    for parts in planned(landing_parts("cup", ModelKind::Task("pour".into()), 12, 3)) {
+        assert!(touches(&parts, "handle"), "pour grasp on {parts:?}");
+    }
+}
