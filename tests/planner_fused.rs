@@ -79,7 +79,9 @@ fn landing_parts(class: &str, model: ModelKind, seed: u64, n: usize) -> Vec<Opti
     (0..n)
         .map(|index| {
             let spec = trial_spec(class, index, seed, 1.0);
-            let trial = bench.run_trial(&spec, &[model.clone()], &[]).unwrap();
+            let trial = bench
+                .run_trial(&spec, std::slice::from_ref(&model), &[])
+                .unwrap();
             let result = &trial.models[0];
             let parts = result.verdict.as_ref().map(|v| {
                 v.contacts
