@@ -5,43 +5,53 @@
 
 mod panda_common;
 
-use keygrasp::eval::protocol::{eval_render_config, trial_spec, Bench, ModelKind};
-use keygrasp::eval::JudgeConfig;
-use keygrasp::grasp::PlannerConfig;
+use keygrasp::eval::protocol::{trial_spec, Bench, ModelKind, Trial};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
 use std::path::Path;
 
 const ROOT: &str = env!("CARGO_MANIFEST_DIR");
 
-#[test]
-fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
+/// `n` unseen scenes of `class` (seeded by `seed`), each planned with `model` and judged;
+/// the suitability of stable grasps is checked for `tasks`.
+fn trials(class: &str, model: ModelKind, seed: u64, n: usize, tasks: &[&str]) -> Vec<Trial> {
     let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
     let registry = ModelRegistry::load(&store).unwrap();
     let (gripper, reach) = panda_common::panda();
-    let bench = Bench {
-        registry: &registry,
-        gripper: &gripper,
-        reach: &reach,
-        planner: PlannerConfig::default(),
-        judge: JudgeConfig::default(),
-        render: eval_render_config(),
-    };
-    let models = [ModelKind::Task("tool_use".into())];
+    let bench = Bench::new(&registry, &gripper, &reach);
+    (0..n)
+        .map(|index| {
+            let spec = trial_spec(class, index, seed, 1.0);
+            let trial = bench
+                .run_trial(&spec, std::slice::from_ref(&model), tasks)
+                .unwrap();
+            let result = &trial.models[0];
+            println!(
+                "{class} {} instance {} yaw {:.2}: stable {} suits {:?} failure {:?} verdict {:?}",
+                result.model,
+                trial.instance,
+                trial.yaw_rad,
+                result.stable,
+                result.suits,
+                result.planning_failure,
+                result.verdict.as_ref().map(|v| v.outcome)
+            );
+            trial
+        })
+        .collect()
+}
+
+#[test]
+fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     let mut stable = 0;
-    for index in 0..3 {
-        let spec = trial_spec("screwdriver", index, 11, 1.0);
-        let trial = bench.run_trial(&spec, &models, &["tool_use"]).unwrap();
+    for trial in trials(
+        "screwdriver",
+        ModelKind::Task("tool_use".into()),
+        11,
+        3,
+        &["tool_use"],
+    ) {
         let result = &trial.models[0];
-        println!(
-            "instance {} yaw {:.2}: stable {} suits {:?} failure {:?} verdict {:?}",
-            trial.instance,
-            trial.yaw_rad,
-            result.stable,
-            result.suits,
-            result.planning_failure,
-            result.verdict.as_ref().map(|v| v.outcome)
-        );
         assert!(
             result.planning_failure.is_none(),
             "instance {}: {:?}",
@@ -63,37 +73,15 @@ fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
 }
 
 /// The parts each finger touched (from the judge's ground-truth contacts) of the best grasp
-/// planned by `model` on `n` unseen scenes of `class`; `None` where no grasp was planned.
-fn landing_parts(class: &str, model: ModelKind, seed: u64, n: usize) -> Vec<Option<Vec<String>>> {
-    let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
-    let registry = ModelRegistry::load(&store).unwrap();
-    let (gripper, reach) = panda_common::panda();
-    let bench = Bench {
-        registry: &registry,
-        gripper: &gripper,
-        reach: &reach,
-        planner: PlannerConfig::default(),
-        judge: JudgeConfig::default(),
-        render: eval_render_config(),
-    };
-    (0..n)
-        .map(|index| {
-            let spec = trial_spec(class, index, seed, 1.0);
-            let trial = bench
-                .run_trial(&spec, std::slice::from_ref(&model), &[])
-                .unwrap();
-            let result = &trial.models[0];
-            let parts = result.verdict.as_ref().map(|v| {
-                v.contacts
-                    .iter()
-                    .map(|c| c.part.clone())
-                    .collect::<Vec<_>>()
-            });
-            println!(
-                "{class} {} instance {} yaw {:.2}: parts {parts:?} stable {} failure {:?}",
-                result.model, trial.instance, trial.yaw_rad, result.stable, result.planning_failure
-            );
-            parts
+/// planned by `model` on 3 unseen scenes of `class`; `None` where no grasp was planned.
+fn landing_parts(class: &str, model: ModelKind, seed: u64) -> Vec<Option<Vec<String>>> {
+    trials(class, model, seed, 3, &[])
+        .iter()
+        .map(|trial| {
+            trial.models[0]
+                .verdict
+                .as_ref()
+                .map(|v| v.contacts.iter().map(|c| c.part.clone()).collect())
         })
         .collect()
 }
@@ -115,34 +103,26 @@ fn touches(parts: &[String], part: &str) -> bool {
 
 #[test]
 fn screwdriver_handover_takes_the_shaft_and_the_baseline_the_handle() {
-    for parts in planned(landing_parts(
-        "screwdriver",
-        ModelKind::Task("handover".into()),
-        12,
-        3,
-    )) {
+    let handover = ModelKind::Task("handover".into());
+    for parts in planned(landing_parts("screwdriver", handover, 12)) {
         assert!(!touches(&parts, "handle"), "handover grasp on {parts:?}");
         assert!(touches(&parts, "shaft"), "handover grasp on {parts:?}");
     }
     // Uniform sampling lands on the handle, the largest part: it does not follow the task.
-    for parts in planned(landing_parts("screwdriver", ModelKind::Baseline, 12, 3)) {
+    for parts in planned(landing_parts("screwdriver", ModelKind::Baseline, 12)) {
         assert!(touches(&parts, "handle"), "baseline grasp on {parts:?}");
     }
 }
 
 #[test]
 fn cup_handover_leaves_the_handle_free_and_pour_takes_it() {
-    for parts in planned(landing_parts(
-        "cup",
-        ModelKind::Task("handover".into()),
-        12,
-        3,
-    )) {
+    let handover = ModelKind::Task("handover".into());
+    for parts in planned(landing_parts("cup", handover, 12)) {
         assert!(!touches(&parts, "handle"), "handover grasp on {parts:?}");
     }
     // At least one finger on the handle. The other finger sometimes lands inside the cup or
     // on the body next to the handle, and such grasps do not hold (README, Known problems).
-    for parts in planned(landing_parts("cup", ModelKind::Task("pour".into()), 12, 3)) {
+    for parts in planned(landing_parts("cup", ModelKind::Task("pour".into()), 12)) {
         assert!(touches(&parts, "handle"), "pour grasp on {parts:?}");
     }
 }

@@ -3,13 +3,10 @@
 
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
-use keygrasp::eval::protocol::{
-    eval_render_config, tool_task, trial_spec, Bench, ModelKind, Trial, TABLE_CLASSES,
-};
+use keygrasp::eval::protocol::{tool_task, trial_spec, Bench, ModelKind, Trial, TABLE_CLASSES};
 use keygrasp::eval::report::{aggregate, Report, SweepRow};
-use keygrasp::eval::JudgeConfig;
 use keygrasp::geometry::Point3;
-use keygrasp::grasp::{Gripper, PlannerConfig};
+use keygrasp::grasp::Gripper;
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
@@ -75,18 +72,10 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         default_world_from_base(),
         gripper.flange_from_tcp()?,
     );
-    let bench = Bench {
-        registry: &registry,
-        gripper: &gripper,
-        reach: &reach,
-        planner: PlannerConfig::default(),
-        judge: JudgeConfig::default(),
-        render: if args.full_res {
-            keygrasp::sim::RenderConfig::default()
-        } else {
-            eval_render_config()
-        },
-    };
+    let mut bench = Bench::new(&registry, &gripper, &reach);
+    if args.full_res {
+        bench.render = keygrasp::sim::RenderConfig::default();
+    }
 
     let mut jobs: Vec<(
         keygrasp::sim::SceneSpec,

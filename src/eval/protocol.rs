@@ -111,6 +111,20 @@ pub struct Bench<'a> {
     pub render: RenderConfig,
 }
 
+impl<'a> Bench<'a> {
+    /// The evaluation's defaults: the paper's planner and judge settings, 640×360 views.
+    pub fn new(registry: &'a ModelRegistry, gripper: &'a Gripper, reach: &'a Reachability) -> Self {
+        Bench {
+            registry,
+            gripper,
+            reach,
+            planner: PlannerConfig::default(),
+            judge: JudgeConfig::default(),
+            render: eval_render_config(),
+        }
+    }
+}
+
 /// 640×360 views with the D415's field of view.
 pub fn eval_render_config() -> RenderConfig {
     RenderConfig {
