@@ -120,10 +120,12 @@ fn first_hit(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> 
 /// contact (the pad's rubber), metres.
 const PAD_COMPLIANCE_M: f64 = 0.001;
 
-/// Earliest hit over the pad rays of one finger: (toi, contact point, observed?), or why
-/// there is none. When the first touch is on a wall of the table completion but the observed
-/// mesh is touched within the pad's compliance, the contact is reported there (the pad rests
-/// on what was seen too).
+/// One finger's touch: the earliest hit over its pad rays, and the contact patch of every ray
+/// that touches within the pad's compliance (1 mm of rubber): (first toi, patch centroid,
+/// observed?, normal of a touched triangle), or why there is none. The centroid, not the
+/// first ray, is where the pad pushes: on a concave wall (a cup's inside) the pad's edges
+/// touch first. The patch is the observed hits when there are any; only when the pad rests
+/// on the table completion alone is the contact unobserved.
 fn pad_hit(
     mesh: &ClosingMesh,
     world_from_tcp: &Isometry3,
@@ -147,21 +149,24 @@ fn pad_hit(
     if !first.front {
         return Err(inside_or_open(mesh, &origin, &dir));
     }
-    let observed = |h: &Hit| !h.on_wall;
-    let (at_origin, at) = if observed(&first) {
-        (origin, first)
+    let patch: Vec<&(Point3, Hit)> = hits
+        .iter()
+        .filter(|(_, h)| h.front && h.toi_m <= first.toi_m + PAD_COMPLIANCE_M)
+        .collect();
+    let seen: Vec<&(Point3, Hit)> = patch.iter().copied().filter(|(_, h)| !h.on_wall).collect();
+    let (touching, observed) = if seen.is_empty() {
+        (patch, false)
     } else {
-        hits.iter()
-            .filter(|(_, h)| h.front && observed(h) && h.toi_m <= first.toi_m + PAD_COMPLIANCE_M)
-            .min_by(|a, b| a.1.toi_m.total_cmp(&b.1.toi_m))
-            .copied()
-            .unwrap_or((origin, first))
+        (seen, true)
     };
+    let centroid = touching.iter().fold(Vector3::zeros(), |acc, (o, h)| {
+        acc + (o + dir * h.toi_m).coords
+    }) / touching.len() as f64;
     Ok((
         first.toi_m,
-        at_origin + dir * at.toi_m,
-        !at.on_wall,
-        at.normal,
+        Point3::from(centroid),
+        observed,
+        touching[0].1.normal,
     ))
 }
 

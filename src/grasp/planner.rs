@@ -136,7 +136,12 @@ impl Context<'_> {
         let mut angles = Vec::with_capacity(2);
         let mut quality = Vec::with_capacity(2);
         let mut task = Vec::with_capacity(2);
-        for (k, (point, push)) in closed.contact_points.iter().zip([-y, y]).enumerate() {
+        // Each finger pushes along the line to the other contact: with contacts offset
+        // across the closing axis, squeezing turns the object unless that line is inside
+        // both friction cones (the antipodal condition).
+        let [c_plus, c_minus] = closed.contact_points;
+        let line = (c_minus - c_plus).try_normalize(1e-9).unwrap_or(-y);
+        for (k, (point, push)) in closed.contact_points.iter().zip([line, -line]).enumerate() {
             let (i, distance_m) = self
                 .scene
                 .index
