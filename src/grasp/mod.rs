@@ -7,7 +7,8 @@
 //! - **Closing.** The paper closes the hand with Eigengrasps in GraspIt. For a parallel-jaw
 //!   hand the eigengrasp is the single closing axis, so we close each finger along the TCP's
 //!   y axis by casting rays over its pad onto the extraction's mesh (parry). The first pad ray
-//!   to touch decides the contact. The TCP is then re-centred between the two contacts, as the
+//!   to touch stops the finger; the rays touching within the pad's compliance form the
+//!   contact (see P1 below). The TCP is then re-centred between the two contacts, as the
 //!   coupled jaws of a real hand would push the object (or the arm would follow).
 //! - **What the fingers close on.** The reconstruction's underside is never observed, so the
 //!   mesh is completed down to the table under its lower rims (`support`). A contact on
