@@ -135,14 +135,18 @@ fn pad_hit(
     gripper: &Gripper,
 ) -> Result<(f64, Point3, bool, Vector3), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
-    let hits: Vec<(Point3, Hit)> = gripper
-        .pad_ray_offsets()
-        .iter()
-        .filter_map(|&(dx, dz)| {
-            let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
-            first_hit(mesh, &origin, &dir, max_m).map(|hit| (origin, hit))
-        })
-        .collect();
+    // A ray touching later than the earliest touch so far plus the compliance can neither
+    // stop the finger nor join its patch, so each ray is cast only that far: the same
+    // answer as casting every ray its whole travel, for less BVH traversal.
+    let mut limit_m = max_m;
+    let mut hits: Vec<(Point3, Hit)> = Vec::with_capacity(gripper.pad_ray_offsets().len());
+    for (dx, dz) in gripper.pad_ray_offsets() {
+        let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
+        if let Some(hit) = first_hit(mesh, &origin, &dir, limit_m) {
+            limit_m = limit_m.min(hit.toi_m + PAD_COMPLIANCE_M);
+            hits.push((origin, hit));
+        }
+    }
     let Some(&(origin, first)) = hits.iter().min_by(|a, b| a.1.toi_m.total_cmp(&b.1.toi_m)) else {
         return Err(CloseFailure::NoContact);
     };
