@@ -215,3 +215,28 @@ fn bad_input_is_an_error_that_says_so() {
     };
     assert!(run(&surface, None, &bad_weights).contains("sum to 1"));
 }
+
+#[test]
+fn a_built_scene_plans_as_a_fresh_one_and_rejects_another_surface() {
+    let mesh = cylinder_on_table(0.03, 0.09, 64);
+    let surface = sampled_surface(&mesh, 3000, 0.001, 2);
+    let table = Plane::table_z0();
+    let config = baseline();
+    let scene = PlanningScene::new(&surface, &mesh, &table).unwrap();
+    let fresh = plan_on_table(&surface, &mesh, None, &panda(), &config);
+    // Twice on one scene: a cached scene carries no state from one plan to the next.
+    for _ in 0..2 {
+        let reused =
+            plan_in_scene(&scene, &surface, None, &panda(), &TableTopArm, &config).unwrap();
+        assert!(!reused.grasps.is_empty());
+        assert_eq!(reused.grasps, fresh.grasps);
+        assert_eq!(reused.dropped, fresh.dropped);
+    }
+    let other = sampled_surface(&mesh, 1000, 0.001, 3);
+    let err = plan_in_scene(&scene, &other, None, &panda(), &TableTopArm, &config).unwrap_err();
+    assert!(
+        err.to_string()
+            .contains("indexes 3000 surface points, the surface has 1000"),
+        "{err}"
+    );
+}
