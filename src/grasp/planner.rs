@@ -198,7 +198,18 @@ impl Context<'_> {
     /// the mean towards the cameras. Points on the far side of a thin wall face away and
     /// are left out.
     fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
-        let radius_m = PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m);
+        self.facing_normal_sum(contact, push, self.pad_footprint_m())
+            .try_normalize(1e-9)
+    }
+
+    /// Radius of the patch a pad feels, metres.
+    fn pad_footprint_m(&self) -> f64 {
+        PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m)
+    }
+
+    /// Sum of the recovered normals within `radius_m` of `contact` that face a pad pushing
+    /// along `push` (within 60°).
+    fn facing_normal_sum(&self, contact: &Point3, push: &Vector3, radius_m: f64) -> Vector3 {
         self.scene
             .index
             .within(contact, radius_m)
@@ -206,7 +217,6 @@ impl Context<'_> {
             .map(|&(j, _)| self.surface.normals[j])
             .filter(|n| n.dot(push) < -FACING_COS)
             .fold(Vector3::zeros(), |acc, n| acc + n)
-            .try_normalize(1e-9)
     }
 
     /// The normal of a contact on a wall under a seen lower rim: the seen surface's normal
@@ -214,16 +224,7 @@ impl Context<'_> {
     /// wall is. A wall triangle's own normal follows the rim's marching-cubes steps and is
     /// tens of degrees off along a thin shaft.
     fn wall_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
-        let radius_m = WALL_BAND_M
-            .max(PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m));
-        let n = self
-            .scene
-            .index
-            .within(contact, radius_m)
-            .iter()
-            .map(|&(j, _)| self.surface.normals[j])
-            .filter(|n| n.dot(push) < -FACING_COS)
-            .fold(Vector3::zeros(), |acc, n| acc + n);
+        let n = self.facing_normal_sum(contact, push, WALL_BAND_M.max(self.pad_footprint_m()));
         (n - self.up * self.up.dot(&n)).try_normalize(1e-9)
     }
 
