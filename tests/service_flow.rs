@@ -104,6 +104,7 @@ async fn full_flow_upload_and_restart() {
             held: true,
             task_met: false,
             note: "test".into(),
+            synthetic: true,
         })
         .await
         .unwrap()

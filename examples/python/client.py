@@ -3,6 +3,10 @@
 
     ./setup.sh                      # once: venv + stubs
     /tmp/kg-py-venv/bin/python client.py --capture DIR --task pour [--server localhost:50051]
+    ... --report held,task_met      # after the robot executed grasp --rank (default 1)
+
+Without --report nothing is reported: the client cannot know what happened to a grasp it did
+not execute, and an invented success would teach the server something false.
 
 The capture format is the one `keygrasp render-scene` writes: capture.json with 16-bit depth
 PNGs (value x depth_scale = metres), optional 8-bit masks and colour, intrinsics, the camera
@@ -57,6 +61,23 @@ def load_frames(capture_dir, doc):
         yield frame
 
 
+def parse_report(text):
+    """`held[,task_met|,task_failed]` or `dropped` -> (held, task_met)."""
+    words = [w.strip() for w in text.split(",") if w.strip()]
+    allowed = {"held", "dropped", "task_met", "task_failed"}
+    unknown = [w for w in words if w not in allowed]
+    if unknown:
+        raise argparse.ArgumentTypeError(f"unknown word(s) {unknown}; use {sorted(allowed)}")
+    if ("held" in words) == ("dropped" in words):
+        raise argparse.ArgumentTypeError("say exactly one of held or dropped")
+    if "task_met" in words and "task_failed" in words:
+        raise argparse.ArgumentTypeError("task_met and task_failed contradict each other")
+    held = "held" in words
+    if "task_met" in words and not held:
+        raise argparse.ArgumentTypeError("a dropped object cannot have met the task")
+    return held, "task_met" in words
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--server", default="localhost:50051")
@@ -65,6 +86,12 @@ def main():
     ap.add_argument("--baseline", action="store_true", help="P1+P2 only, uniform sampling")
     ap.add_argument("--max-grasps", type=int, default=5)
     ap.add_argument("--timeout", type=float, default=30.0, help="PlanGrasp deadline, seconds")
+    ap.add_argument("--report", type=parse_report, metavar="WHAT",
+                    help="what happened when the robot executed the grasp: held or dropped, "
+                         "optionally with task_met or task_failed (e.g. held,task_met); "
+                         "without it no outcome is reported")
+    ap.add_argument("--rank", type=int, default=1, help="rank of the executed grasp (with --report)")
+    ap.add_argument("--note", default="examples/python/client.py", help="note sent with --report")
     args = ap.parse_args()
 
     with open(os.path.join(args.capture, "capture.json")) as fh:
@@ -99,10 +126,18 @@ def main():
             t = g.world_from_tcp.translation
             print(f"{g.rank:>4} {g.score.total:6.3f} {g.score.p1:6.3f} {g.score.p2:6.3f} {g.score.p3:6.3f} "
                   f"{g.width_m * 1000:8.1f}  ({t.x:+.3f}, {t.y:+.3f}, {t.z:+.3f})")
-        if plan.grasps:
-            out = stub.ReportOutcome(pb.ReportOutcomeRequest(session_id=sid, plan_id=plan.plan_id, grasp_rank=1,
-                                                             held=True, task_met=True, note="python client demo"))
-            print(f"reported an outcome ({out.outcomes_recorded} in this session)")
+        if args.report is None:
+            print("no outcome reported (pass --report held,task_met or --report dropped after executing a grasp)")
+        elif not plan.grasps:
+            print("no grasp to report an outcome for", file=sys.stderr)
+            return 1
+        else:
+            held, task_met = args.report
+            out = stub.ReportOutcome(pb.ReportOutcomeRequest(
+                session_id=sid, plan_id=plan.plan_id, grasp_rank=args.rank,
+                held=held, task_met=task_met, note=args.note, synthetic=False))
+            print(f"reported grasp {args.rank}: held={held} task_met={task_met} "
+                  f"({out.outcomes_recorded} in this session)")
     except grpc.RpcError as err:
         print(f"error: {err.code().name}: {err.details()}", file=sys.stderr)
         return 1

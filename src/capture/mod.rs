@@ -17,17 +17,21 @@
 //! from outside and must not make us read arbitrary files.
 
 mod json;
+mod paths;
+pub mod plausible;
 mod png;
 
 pub use json::FORMAT;
+pub use png::{decode_color_png, decode_depth_png, decode_mask_png};
 
 use crate::camera::{DepthImage, Frame, Mask};
 use crate::geometry::ply::{self, PlyError};
 use crate::geometry::{pose_from_parts, Plane, Point3, PoseJson, TriMesh, Vector3};
 use crate::sim::Part;
 use json::{CaptureJson, FrameJson, GroundTruthJson, PartJson, TableJson};
+use paths::CaptureDir;
 use std::collections::BTreeMap;
-use std::path::{Component, Path, PathBuf};
+use std::path::{Path, PathBuf};
 
 /// The file inside a capture directory that describes it.
 pub const CAPTURE_JSON: &str = "capture.json";
@@ -96,13 +100,29 @@ pub struct Capture {
 }
 
 impl Capture {
-    /// Loads and validates the capture in `dir`.
+    /// Loads and validates the capture in `dir`. Every file it names, `capture.json`
+    /// included, must resolve (after symlinks) inside `dir`.
     pub fn load(dir: &Path) -> Result<Capture, CaptureError> {
-        let json_path = dir.join(CAPTURE_JSON);
-        let text = std::fs::read_to_string(&json_path).map_err(|source| CaptureError::Io {
+        let root = CaptureDir::open(dir)?;
+        let json_path = root.shown(CAPTURE_JSON);
+        let real_json = root.resolve(CAPTURE_JSON, &json_path, CAPTURE_JSON)?;
+        let text = std::fs::read_to_string(&real_json).map_err(|source| CaptureError::Io {
             path: json_path.clone(),
             source,
         })?;
+        Self::parse(&root, &json_path, &text)
+    }
+
+    /// Validates `text` as the `capture.json` of `dir` (the images it names are read from
+    /// `dir`): [`Capture::load`] without reading the JSON from disk.
+    pub fn from_json_str(dir: &Path, text: &str) -> Result<Capture, CaptureError> {
+        let root = CaptureDir::open(dir)?;
+        let json_path = root.shown(CAPTURE_JSON);
+        Self::parse(&root, &json_path, text)
+    }
+
+    fn parse(root: &CaptureDir, json_path: &Path, text: &str) -> Result<Capture, CaptureError> {
+        let json_path = json_path.to_path_buf();
         let raw: CaptureJson =
             serde_json::from_str(&text).map_err(|source| CaptureError::Json {
                 path: json_path.clone(),
@@ -122,22 +142,19 @@ impl Capture {
         if raw.object_class.trim().is_empty() {
             return Err(field("object_class", "is empty".into()));
         }
-        if !(raw.depth_scale.is_finite() && raw.depth_scale > 0.0) {
-            return Err(field(
-                "depth_scale",
-                format!("must be positive and finite, got {}", raw.depth_scale),
-            ));
-        }
+        plausible::depth_scale(raw.depth_scale).map_err(|why| field("depth_scale", why))?;
         let table = raw
             .table
             .as_ref()
             .map(|t| {
-                Plane::new(Vector3::from(t.normal), t.offset).ok_or_else(|| {
+                let plane = Plane::new(Vector3::from(t.normal), t.offset).ok_or_else(|| {
                     field(
                         "table",
                         "normal must be non-zero and all values finite".into(),
                     )
-                })
+                })?;
+                plausible::plane_offset(t.offset).map_err(|why| field("table.offset", why))?;
+                Ok::<Plane, CaptureError>(plane)
             })
             .transpose()?;
         if raw.frames.is_empty() {
@@ -147,7 +164,7 @@ impl Capture {
             .frames
             .iter()
             .enumerate()
-            .map(|(i, f)| load_frame(dir, &json_path, i, f, raw.depth_scale))
+            .map(|(i, f)| load_frame(root, &json_path, i, f, raw.depth_scale))
             .collect::<Result<Vec<_>, _>>()?;
         let keypoints_3d = match &raw.keypoints_3d {
             Some(k) => points_from_json(k, "keypoints_3d").map_err(|(f, why)| field(&f, why))?,
@@ -156,7 +173,7 @@ impl Capture {
         let ground_truth = raw
             .ground_truth
             .as_ref()
-            .map(|gt| load_ground_truth(dir, &json_path, gt))
+            .map(|gt| load_ground_truth(root, &json_path, gt))
             .transpose()?;
         Ok(Capture {
             object_class: raw.object_class,
@@ -271,7 +288,7 @@ impl Capture {
 }
 
 fn load_frame(
-    dir: &Path,
+    root: &CaptureDir,
     json_path: &Path,
     i: usize,
     raw: &FrameJson,
@@ -285,13 +302,16 @@ fn load_frame(
     let k = raw.intrinsics;
     k.validate()
         .map_err(|e| field("intrinsics", e.to_string()))?;
+    plausible::intrinsics(&k).map_err(|(sub, why)| field(&format!("intrinsics.{sub}"), why))?;
+    plausible::world_point(&raw.world_from_camera.translation)
+        .map_err(|why| field("world_from_camera.translation", why))?;
     let world_from_camera = pose_from_parts(
         raw.world_from_camera.translation,
         raw.world_from_camera.rotation_xyzw,
     )
     .map_err(|e| field("world_from_camera", e.to_string()))?;
 
-    let depth_path = resolve(dir, &raw.depth).map_err(|why| field("depth", why))?;
+    let depth_path = root.resolve(&raw.depth, json_path, &format!("frames[{i}].depth"))?;
     let (width, height, units) = png::read_depth(&depth_path, &format!("frames[{i}].depth"))?;
     let size_error = |what: &str, path: &Path, w: u32, h: u32| CaptureError::Field {
         path: path.to_path_buf(),
@@ -309,7 +329,7 @@ fn load_frame(
 
     let mask = match &raw.mask {
         Some(rel) => {
-            let path = resolve(dir, rel).map_err(|why| field("mask", why))?;
+            let path = root.resolve(rel, json_path, &format!("frames[{i}].mask"))?;
             let (w, h, object) = png::read_mask(&path, &format!("frames[{i}].mask"))?;
             if (w, h) != (k.width, k.height) {
                 return Err(size_error("mask", &path, w, h));
@@ -324,7 +344,7 @@ fn load_frame(
     };
     let color = match &raw.color {
         Some(rel) => {
-            let path = resolve(dir, rel).map_err(|why| field("color", why))?;
+            let path = root.resolve(rel, json_path, &format!("frames[{i}].color"))?;
             let image = png::read_color(&path, &format!("frames[{i}].color"))?;
             if (image.width, image.height) != (k.width, k.height) {
                 return Err(size_error("color", &path, image.width, image.height));
@@ -338,6 +358,8 @@ fn load_frame(
         if kp.name.trim().is_empty() {
             return Err(field(&format!("keypoints_2d[{j}].name"), "is empty".into()));
         }
+        plausible::keypoint_2d(kp, &k)
+            .map_err(|(sub, why)| field(&format!("keypoints_2d[{j}].{sub}"), why))?;
     }
     let frame = Frame {
         intrinsics: k,
@@ -354,7 +376,7 @@ fn load_frame(
 }
 
 fn load_ground_truth(
-    dir: &Path,
+    root: &CaptureDir,
     json_path: &Path,
     raw: &GroundTruthJson,
 ) -> Result<GroundTruth, CaptureError> {
@@ -363,7 +385,7 @@ fn load_ground_truth(
         field: name.to_string(),
         why,
     };
-    let mesh_path = resolve(dir, &raw.mesh).map_err(|why| field("ground_truth.mesh", why))?;
+    let mesh_path = root.resolve(&raw.mesh, json_path, "ground_truth.mesh")?;
     let (mesh, triangle_part) = ply::read_mesh(&mesh_path)?;
     let keypoints = points_from_json(&raw.keypoints, "ground_truth.keypoints")
         .map_err(|(f, why)| field(&f, why))?;
@@ -375,12 +397,8 @@ fn load_ground_truth(
                 "is empty".into(),
             ));
         }
-        if !(p.density_kg_m3.is_finite() && p.density_kg_m3 > 0.0) {
-            return Err(field(
-                &format!("ground_truth.parts[{j}].density_kg_m3"),
-                format!("must be positive and finite, got {}", p.density_kg_m3),
-            ));
-        }
+        plausible::density(p.density_kg_m3)
+            .map_err(|why| field(&format!("ground_truth.parts[{j}].density_kg_m3"), why))?;
         parts.push(Part {
             name: p.name.clone(),
             density_kg_m3: p.density_kg_m3,
@@ -402,23 +420,6 @@ fn load_ground_truth(
     })
 }
 
-/// Joins a capture-relative path, refusing anything that could leave the directory.
-fn resolve(dir: &Path, rel: &str) -> Result<PathBuf, String> {
-    let path = Path::new(rel);
-    if rel.is_empty() {
-        return Err("path is empty".into());
-    }
-    if path
-        .components()
-        .any(|c| !matches!(c, Component::Normal(_) | Component::CurDir))
-    {
-        return Err(format!(
-            "path {rel:?} must be relative to the capture directory and stay inside it"
-        ));
-    }
-    Ok(dir.join(path))
-}
-
 fn points_from_json(
     raw: &BTreeMap<String, [f64; 3]>,
     what: &str,
@@ -431,6 +432,7 @@ fn points_from_json(
             if !p.iter().all(|c| c.is_finite()) {
                 return Err((format!("{what}.{name}"), "is not finite".into()));
             }
+            plausible::world_point(p).map_err(|why| (format!("{what}.{name}"), why))?;
             Ok((name.clone(), Point3::from(*p)))
         })
         .collect()

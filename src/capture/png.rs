@@ -4,32 +4,54 @@
 
 use super::CaptureError;
 use crate::camera::{ColorImage, DepthImage, Mask};
-use image::{DynamicImage, ImageBuffer, ImageReader, Luma, Rgb};
+use image::{DynamicImage, ImageBuffer, ImageReader, Limits, Luma, Rgb};
+use std::io::Cursor;
 use std::path::Path;
 
-fn decode(path: &Path, field: &str) -> Result<DynamicImage, CaptureError> {
+/// Largest width or height a capture image may declare. Checked from the header before any
+/// pixel buffer is allocated, so a 20-byte file claiming 10⁶ × 10⁶ pixels costs nothing.
+pub const MAX_IMAGE_SIDE_PX: u32 = 8192;
+
+/// Largest allocation the decoder may make for one image (a 8192² RGB image is 192 MiB).
+const MAX_DECODE_BYTES: u64 = 256 << 20;
+
+fn decode_bytes(bytes: &[u8], source: &Path, field: &str) -> Result<DynamicImage, CaptureError> {
     let fail = |why: String| CaptureError::Field {
-        path: path.to_path_buf(),
+        path: source.to_path_buf(),
         field: field.to_string(),
         why,
     };
-    let reader = ImageReader::open(path).map_err(|source| CaptureError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
-    reader
+    let mut reader = ImageReader::new(Cursor::new(bytes))
         .with_guessed_format()
-        .map_err(|e| fail(format!("cannot read image: {e}")))?
+        .map_err(|e| fail(format!("cannot read image: {e}")))?;
+    let mut limits = Limits::default();
+    limits.max_image_width = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_image_height = Some(MAX_IMAGE_SIDE_PX);
+    limits.max_alloc = Some(MAX_DECODE_BYTES);
+    reader.limits(limits);
+    reader
         .decode()
         .map_err(|e| fail(format!("cannot decode image: {e}")))
 }
 
-/// Reads a 16-bit greyscale depth PNG: `(width, height, raw units)`.
-pub(super) fn read_depth(path: &Path, field: &str) -> Result<(u32, u32, Vec<u16>), CaptureError> {
-    match decode(path, field)? {
+fn read_file(path: &Path) -> Result<Vec<u8>, CaptureError> {
+    std::fs::read(path).map_err(|source| CaptureError::Io {
+        path: path.to_path_buf(),
+        source,
+    })
+}
+
+/// Decodes a 16-bit greyscale depth PNG: `(width, height, raw units)`. `source` and
+/// `field` only name the image in errors.
+pub fn decode_depth_png(
+    bytes: &[u8],
+    source: &Path,
+    field: &str,
+) -> Result<(u32, u32, Vec<u16>), CaptureError> {
+    match decode_bytes(bytes, source, field)? {
         DynamicImage::ImageLuma16(image) => Ok((image.width(), image.height(), image.into_raw())),
         other => Err(CaptureError::Field {
-            path: path.to_path_buf(),
+            path: source.to_path_buf(),
             field: field.to_string(),
             why: format!(
                 "depth must be a 16-bit greyscale PNG, found {:?}",
@@ -39,16 +61,25 @@ pub(super) fn read_depth(path: &Path, field: &str) -> Result<(u32, u32, Vec<u16>
     }
 }
 
-/// Reads an 8-bit greyscale mask PNG: `(width, height, object flags)`, non-zero = object.
-pub(super) fn read_mask(path: &Path, field: &str) -> Result<(u32, u32, Vec<bool>), CaptureError> {
-    match decode(path, field)? {
+/// Reads a 16-bit greyscale depth PNG file.
+pub(super) fn read_depth(path: &Path, field: &str) -> Result<(u32, u32, Vec<u16>), CaptureError> {
+    decode_depth_png(&read_file(path)?, path, field)
+}
+
+/// Decodes an 8-bit greyscale mask PNG: `(width, height, object flags)`, non-zero = object.
+pub fn decode_mask_png(
+    bytes: &[u8],
+    source: &Path,
+    field: &str,
+) -> Result<(u32, u32, Vec<bool>), CaptureError> {
+    match decode_bytes(bytes, source, field)? {
         DynamicImage::ImageLuma8(image) => Ok((
             image.width(),
             image.height(),
             image.as_raw().iter().map(|&v| v != 0).collect(),
         )),
         other => Err(CaptureError::Field {
-            path: path.to_path_buf(),
+            path: source.to_path_buf(),
             field: field.to_string(),
             why: format!(
                 "mask must be an 8-bit greyscale PNG, found {:?}",
@@ -58,14 +89,23 @@ pub(super) fn read_mask(path: &Path, field: &str) -> Result<(u32, u32, Vec<bool>
     }
 }
 
-/// Reads an 8-bit RGB (or RGBA, alpha dropped) colour PNG.
-pub(super) fn read_color(path: &Path, field: &str) -> Result<ColorImage, CaptureError> {
-    let rgb = match decode(path, field)? {
+/// Reads an 8-bit greyscale mask PNG file.
+pub(super) fn read_mask(path: &Path, field: &str) -> Result<(u32, u32, Vec<bool>), CaptureError> {
+    decode_mask_png(&read_file(path)?, path, field)
+}
+
+/// Decodes an 8-bit RGB (or RGBA, alpha dropped) colour PNG.
+pub fn decode_color_png(
+    bytes: &[u8],
+    source: &Path,
+    field: &str,
+) -> Result<ColorImage, CaptureError> {
+    let rgb = match decode_bytes(bytes, source, field)? {
         DynamicImage::ImageRgb8(image) => image,
         DynamicImage::ImageRgba8(image) => DynamicImage::ImageRgba8(image).into_rgb8(),
         other => {
             return Err(CaptureError::Field {
-                path: path.to_path_buf(),
+                path: source.to_path_buf(),
                 field: field.to_string(),
                 why: format!("colour must be an 8-bit RGB PNG, found {:?}", other.color()),
             })
@@ -73,10 +113,15 @@ pub(super) fn read_color(path: &Path, field: &str) -> Result<ColorImage, Capture
     };
     let (width, height) = rgb.dimensions();
     ColorImage::new(width, height, rgb.into_raw()).map_err(|e| CaptureError::Field {
-        path: path.to_path_buf(),
+        path: source.to_path_buf(),
         field: field.to_string(),
         why: e.to_string(),
     })
+}
+
+/// Reads an 8-bit RGB (or RGBA) colour PNG file.
+pub(super) fn read_color(path: &Path, field: &str) -> Result<ColorImage, CaptureError> {
+    decode_color_png(&read_file(path)?, path, field)
 }
 
 fn save_error(path: &Path, e: image::ImageError) -> CaptureError {

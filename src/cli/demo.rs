@@ -228,6 +228,8 @@ async fn client_flow(
                 held: true,
                 task_met: true,
                 note: "keygrasp demo".into(),
+                // Nothing was executed: the demo must never teach a model.
+                synthetic: true,
             })
             .await?;
     }

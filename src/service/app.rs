@@ -26,12 +26,14 @@ pub use core_calls::FuseStats;
 /// Success counts of one model, for the dashboard.
 #[derive(Debug, Clone, Default)]
 pub struct OutcomeCounts {
-    /// Outcomes reported.
+    /// Outcomes reported by a robot that executed the grasp (synthetic ones excluded).
     pub reported: u64,
     /// Of which the object was held.
     pub held: u64,
     /// Of which the task was met.
     pub task_met: u64,
+    /// Synthetic outcomes (demo, load generator, tests): counted apart, never in the rates.
+    pub synthetic: u64,
 }
 
 /// A plan shown on the dashboard.
@@ -96,6 +98,9 @@ impl App {
                 (None, Some(err.to_string()))
             }
         };
+        if let Some(models) = &models {
+            metrics::register_models(&models.model_versions());
+        }
         let ready = models.is_some();
         let app = App {
             config,
@@ -213,14 +218,19 @@ impl App {
             held: req.held,
             task_met: req.task_met,
             note: req.note.clone(),
+            synthetic: req.synthetic,
         });
         let model = format!("{}@{}", plan.model_id, plan.model_version);
-        metrics::outcome(&model, req.held, req.task_met);
+        metrics::outcome(&model, req.held, req.task_met, req.synthetic);
         let mut outcomes = lock(&self.outcomes);
         let counts = outcomes.entry(model).or_default();
-        counts.reported += 1;
-        counts.held += u64::from(req.held);
-        counts.task_met += u64::from(req.task_met);
+        if req.synthetic {
+            counts.synthetic += 1;
+        } else {
+            counts.reported += 1;
+            counts.held += u64::from(req.held);
+            counts.task_met += u64::from(req.task_met);
+        }
         Ok(session.outcomes.len() as u32)
     }
 

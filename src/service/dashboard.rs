@@ -97,19 +97,20 @@ pub fn render(app: &App) -> String {
         html.push_str("<p class=\"muted\">No outcome reported yet.</p>");
     } else {
         html.push_str(
-            "<table><tr><th>model@version</th><th>reported</th><th>held</th><th>task met</th></tr>",
+            "<table><tr><th>model@version</th><th>reported</th><th>held</th><th>task met</th><th>synthetic (not in the rates)</th></tr>",
         );
         for (model, c) in outcomes {
             let pct = |n: u64| 100.0 * n as f64 / c.reported.max(1) as f64;
             let _ = write!(
                 html,
-                "<tr><td>{}</td><td>{}</td><td>{} ({:.0} %)</td><td>{} ({:.0} %)</td></tr>",
+                "<tr><td>{}</td><td>{}</td><td>{} ({:.0} %)</td><td>{} ({:.0} %)</td><td>{}</td></tr>",
                 escape(&model),
                 c.reported,
                 c.held,
                 pct(c.held),
                 c.task_met,
-                pct(c.task_met)
+                pct(c.task_met),
+                c.synthetic
             );
         }
         html.push_str("</table>");

@@ -29,7 +29,7 @@ pub fn router(app: Arc<App>) -> Router {
         .route("/plans/{plan_id}/surface.ply", get(surface_ply))
         .route("/healthz", get(healthz))
         .route("/readyz", get(readyz))
-        .route("/metrics", get(metrics_text))
+        .route(metrics::METRICS_PATH, get(metrics_text))
         .route("/openapi.json", get(openapi_json))
         .route("/v1/models", get(list_models))
         .route("/v1/models/{class}/{task}", get(get_model))

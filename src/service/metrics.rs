@@ -2,35 +2,241 @@
 //! is installed once and every server in the process (tests start several) shares it; the
 //! handle renders the text format for `GET /metrics`.
 //!
-//! Names (all prefixed `keygrasp_`): `rpc_requests_total{rpc,code}`,
+//! Every family is described (help text with its unit) and registered when the recorder is
+//! installed, and every series whose labels are known at start (each RPC, route, stage and
+//! loaded model) is registered at zero by [`register_models`]. A dashboard panel therefore
+//! shows 0 on a quiet server instead of "No data", and a query that names a metric the
+//! server does not have can be told apart from a server that has seen no traffic.
+//!
+//! Families (all prefixed `keygrasp_`): `rpc_requests_total{rpc,code}`,
 //! `rpc_duration_seconds{rpc}`, `http_requests_total{route,status}`,
-//! `stage_duration_seconds{stage}`, `sessions_open`, `sessions_expired_total`,
-//! `frames_fused_total`, `plans_total{mode,model}`, `retrains_total{model,result}`,
-//! `retrain_duration_seconds{model}`, `outcomes_total{model,held,task_met}`.
+//! `http_duration_seconds{route}`, `stage_duration_seconds{stage}`, `sessions_open`,
+//! `sessions_expired_total`, `frames_fused_total`, `plans_total{mode,model}`,
+//! `retrains_total{model,result}`, `retrain_duration_seconds{model}`,
+//! `outcomes_total{model,held,task_met,synthetic}`.
 
+use metrics::Unit;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
 use std::sync::OnceLock;
 use std::time::Duration;
 
 static HANDLE: OnceLock<Result<PrometheusHandle, String>> = OnceLock::new();
 
+/// The HTTP path that serves the text exposition (the Prometheus config and the K8s
+/// annotations must name the same one).
+pub const METRICS_PATH: &str = "/metrics";
+
 /// Latency buckets, seconds: from 1 ms (a frame of a small render) to 30 s (a retrain).
 const BUCKETS_S: [f64; 14] = [
     0.001, 0.0025, 0.005, 0.01, 0.025, 0.05, 0.1, 0.25, 0.5, 1.0, 2.5, 5.0, 10.0, 30.0,
 ];
 
-/// Installs the global recorder on first use and returns its handle. Fails only if another
-/// recorder was installed by someone else in this process.
+/// Every gRPC method of `keygrasp.v1.GraspPlanner`, as the `rpc` label names it.
+pub const RPCS: [&str; 6] = [
+    "OpenSession",
+    "StreamFrames",
+    "PlanGrasp",
+    "ReportOutcome",
+    "CloseSession",
+    "ListModels",
+];
+
+/// Every HTTP route pattern, as the `route` label names it (`other` for unknown paths).
+pub const HTTP_ROUTES: [&str; 12] = [
+    "/",
+    "/plans/{plan_id}/heatmap.png",
+    "/plans/{plan_id}/surface.ply",
+    "/healthz",
+    "/readyz",
+    METRICS_PATH,
+    "/openapi.json",
+    "/v1/models",
+    "/v1/models/{class}/{task}",
+    "/v1/exemplars",
+    "/v1/exemplars/{id}",
+    "other",
+];
+
+/// The pipeline stages the service times (the planner's own stages, fusion and perception).
+pub const STAGES: [&str; 8] = [
+    "fuse",
+    "perceive",
+    "perceive_reused",
+    "setup",
+    "sampling",
+    "candidates",
+    "optimisation",
+    "total",
+];
+
+/// One metric family: name, kind, unit and help text.
+struct Family {
+    name: &'static str,
+    kind: Kind,
+    unit: Unit,
+    help: &'static str,
+}
+
+#[derive(Clone, Copy)]
+enum Kind {
+    Counter,
+    Gauge,
+    Histogram,
+}
+
+const FAMILIES: [Family; 12] = [
+    Family {
+        name: "keygrasp_rpc_requests_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Finished gRPC calls, by method and status code (count).",
+    },
+    Family {
+        name: "keygrasp_rpc_duration_seconds",
+        kind: Kind::Histogram,
+        unit: Unit::Seconds,
+        help: "Wall time of a gRPC call, by method (seconds).",
+    },
+    Family {
+        name: "keygrasp_http_requests_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Finished HTTP requests, by route pattern and status (count).",
+    },
+    Family {
+        name: "keygrasp_http_duration_seconds",
+        kind: Kind::Histogram,
+        unit: Unit::Seconds,
+        help: "Wall time of an HTTP request, by route pattern (seconds).",
+    },
+    Family {
+        name: "keygrasp_stage_duration_seconds",
+        kind: Kind::Histogram,
+        unit: Unit::Seconds,
+        help: "Wall time of one pipeline stage (fusion, perception, planning steps) (seconds).",
+    },
+    Family {
+        name: "keygrasp_sessions_open",
+        kind: Kind::Gauge,
+        unit: Unit::Count,
+        help: "Sessions open now (count).",
+    },
+    Family {
+        name: "keygrasp_sessions_expired_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Sessions closed by the idle sweeper (count).",
+    },
+    Family {
+        name: "keygrasp_frames_fused_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "RGB-D frames fused into a session's pSDF grid (count).",
+    },
+    Family {
+        name: "keygrasp_plans_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Plans answered, by mode and model@version (count).",
+    },
+    Family {
+        name: "keygrasp_retrains_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Task-model refits after an exemplar upload or deletion, by model and result (count).",
+    },
+    Family {
+        name: "keygrasp_retrain_duration_seconds",
+        kind: Kind::Histogram,
+        unit: Unit::Seconds,
+        help: "Wall time of a task-model refit, by model (seconds).",
+    },
+    Family {
+        name: "keygrasp_outcomes_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Grasp outcomes reported, by model@version, held, task_met and synthetic \
+               (synthetic: made up by a tool, never used to calibrate) (count).",
+    },
+];
+
+/// Installs the global recorder on first use, describes and registers every family, and
+/// returns the handle. Fails only if another recorder was installed by someone else in this
+/// process.
 pub fn handle() -> Result<PrometheusHandle, String> {
     HANDLE
         .get_or_init(|| {
-            PrometheusBuilder::new()
+            let handle = PrometheusBuilder::new()
                 .set_buckets(&BUCKETS_S)
                 .map_err(|e| e.to_string())?
                 .install_recorder()
-                .map_err(|e| format!("cannot install the Prometheus recorder: {e}"))
+                .map_err(|e| format!("cannot install the Prometheus recorder: {e}"))?;
+            describe_and_register();
+            Ok(handle)
         })
         .clone()
+}
+
+/// The names of every metric family the server exports.
+pub fn family_names() -> Vec<&'static str> {
+    FAMILIES.iter().map(|f| f.name).collect()
+}
+
+fn describe_and_register() {
+    for family in &FAMILIES {
+        match family.kind {
+            Kind::Counter => metrics::describe_counter!(family.name, family.unit, family.help),
+            Kind::Gauge => metrics::describe_gauge!(family.name, family.unit, family.help),
+            Kind::Histogram => {
+                metrics::describe_histogram!(family.name, family.unit, family.help)
+            }
+        }
+    }
+    // Label-free families and the series whose labels are fixed by the code.
+    metrics::gauge!("keygrasp_sessions_open").set(0.0);
+    let _ = metrics::counter!("keygrasp_sessions_expired_total");
+    let _ = metrics::counter!("keygrasp_frames_fused_total");
+    for rpc in RPCS {
+        let _ = metrics::counter!("keygrasp_rpc_requests_total", "rpc" => rpc, "code" => "Ok");
+        let _ = metrics::histogram!("keygrasp_rpc_duration_seconds", "rpc" => rpc);
+    }
+    for route in HTTP_ROUTES {
+        let _ =
+            metrics::counter!("keygrasp_http_requests_total", "route" => route, "status" => "200");
+        let _ = metrics::histogram!("keygrasp_http_duration_seconds", "route" => route);
+    }
+    for stage in STAGES {
+        let _ = metrics::histogram!("keygrasp_stage_duration_seconds", "stage" => stage);
+    }
+    let _ = metrics::counter!("keygrasp_plans_total", "mode" => "baseline", "model" => "baseline");
+}
+
+/// Registers at zero the series of every loaded model, given as (`class/task`, version):
+/// plans, outcomes (every held × task_met × synthetic), retrains and their durations.
+pub fn register_models(models: &[(String, u64)]) {
+    for (model_id, version) in models {
+        let versioned = format!("{model_id}@{version}");
+        let _ = metrics::counter!(
+            "keygrasp_plans_total",
+            "mode" => "task_model",
+            "model" => versioned.clone()
+        );
+        for held in [false, true] {
+            for task_met in [false, true] {
+                for synthetic in [false, true] {
+                    let _ = outcome_counter(&versioned, held, task_met, synthetic);
+                }
+            }
+        }
+        for result in ["ok", "error"] {
+            let _ = metrics::counter!(
+                "keygrasp_retrains_total",
+                "model" => model_id.clone(),
+                "result" => result
+            );
+        }
+        let _ = metrics::histogram!("keygrasp_retrain_duration_seconds", "model" => model_id.clone());
+    }
 }
 
 /// Records one finished RPC.
@@ -85,13 +291,17 @@ pub fn retrain(model: &str, ok: bool, elapsed: Duration) {
         .record(elapsed.as_secs_f64());
 }
 
-/// Counts one reported outcome.
-pub fn outcome(model: &str, held: bool, task_met: bool) {
+/// Counts one reported outcome; a synthetic one (made up by a tool) under its own label.
+pub fn outcome(model: &str, held: bool, task_met: bool, synthetic: bool) {
+    outcome_counter(model, held, task_met, synthetic).increment(1);
+}
+
+fn outcome_counter(model: &str, held: bool, task_met: bool, synthetic: bool) -> metrics::Counter {
     metrics::counter!(
         "keygrasp_outcomes_total",
         "model" => model.to_string(),
         "held" => held.to_string(),
-        "task_met" => task_met.to_string()
+        "task_met" => task_met.to_string(),
+        "synthetic" => synthetic.to_string()
     )
-    .increment(1);
 }

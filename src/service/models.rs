@@ -51,7 +51,18 @@ impl Models {
     /// Opens the store and loads everything; errors name the file at fault.
     pub fn load(dir: &Path) -> Result<Models, ServiceError> {
         let store = ModelStore::open(dir)?;
-        let registry = ModelRegistry::load(&store)?;
+        // A writer killed mid-upload leaves a temporary file and a model that does not list
+        // the exemplar it stored: both are put right before anything is served.
+        for path in store.remove_stale_temp_files()? {
+            tracing::warn!(path = %path.display(), "removed a stale temporary file");
+        }
+        let mut registry = ModelRegistry::load(&store)?;
+        for r in registry.reconcile(&store) {
+            match &r.result {
+                Ok(model) => tracing::warn!(model = %model.id(), version = model.version, "model refitted: it lagged its exemplar files"),
+                Err(err) => tracing::error!(class = %r.class, task = %r.task, error = %err, "model lags its exemplar files and cannot be refitted"),
+            }
+        }
         if registry.classes().is_empty() {
             return Err(ServiceError::Unavailable(format!(
                 "model store {} has no class definitions",
@@ -154,6 +165,16 @@ impl Models {
             }
         }
         rows
+    }
+
+    /// Every trained model as (`class/task`, version), for the metric series registered at
+    /// start.
+    pub fn model_versions(&self) -> Vec<(String, u64)> {
+        self.registry()
+            .models()
+            .values()
+            .map(|m| (m.id(), m.version))
+            .collect()
     }
 
     /// Stores an exemplar, refits its model and swaps it in (blocking: call off the runtime).

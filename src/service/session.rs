@@ -66,6 +66,9 @@ pub struct Outcome {
     pub task_met: bool,
     /// Free text.
     pub note: String,
+    /// Made up by a tool (demo, load generator, test), not executed by a robot: anything
+    /// that learns or calibrates from outcomes must skip it.
+    pub synthetic: bool,
 }
 
 /// Everything a session holds.

@@ -6,13 +6,41 @@ use std::fs::{File, OpenOptions};
 use std::io::Write;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::OnceLock;
 
-/// Distinguishes temporary files of concurrent writers in one process; the pid separates
-/// processes.
+/// Distinguishes temporary files of concurrent writers in one process; the host and pid
+/// separate processes, also those of other hosts sharing the store (a K8s volume).
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
 
 /// Prefix of temporary files; [`super::ModelStore::list`] skips names starting with a dot.
 pub(crate) const TEMP_PREFIX: &str = ".";
+
+/// Marks a temporary file: `.<file>.tmp-<host>-<pid>-<n>`.
+pub(crate) const TEMP_MARK: &str = ".tmp-";
+
+/// This host's name as it appears in temporary file names: lowercase `[a-z0-9]`, other
+/// characters dropped, at most 32 of them (`host` if none is known).
+pub(crate) fn temp_host() -> &'static str {
+    static HOST: OnceLock<String> = OnceLock::new();
+    HOST.get_or_init(|| {
+        let raw = std::fs::read_to_string("/proc/sys/kernel/hostname")
+            .ok()
+            .or_else(|| std::env::var("HOSTNAME").ok())
+            .unwrap_or_default();
+        let name: String = raw
+            .trim()
+            .to_ascii_lowercase()
+            .chars()
+            .filter(|c| c.is_ascii_lowercase() || c.is_ascii_digit())
+            .take(32)
+            .collect();
+        if name.is_empty() {
+            "host".into()
+        } else {
+            name
+        }
+    })
+}
 
 /// Replaces `path` with `bytes` atomically: readers see the old content or the new content,
 /// never a mixture, even if the process or machine dies mid-write. On error the old file is
@@ -30,7 +58,8 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<(), StoreError> {
         _ => PathBuf::from("."),
     };
     let temp_path = dir.join(format!(
-        "{TEMP_PREFIX}{file_name}.tmp-{}-{}",
+        "{TEMP_PREFIX}{file_name}{TEMP_MARK}{}-{}-{}",
+        temp_host(),
         std::process::id(),
         TEMP_COUNTER.fetch_add(1, Ordering::Relaxed)
     ));

@@ -10,7 +10,9 @@
 //! - **Atomic writes** ([`write_atomic`]): the bytes go to a temporary file in the target's own
 //!   directory, are fsynced, renamed over the target and the directory is fsynced. A crash at
 //!   any point leaves either the old file or the new one, never a torn one; a failed write
-//!   leaves the old file untouched and removes its temporary file.
+//!   leaves the old file untouched and removes its temporary file. A writer killed between
+//!   the two leaves a hidden temporary file (`.<name>.tmp-<host>-<pid>-<n>`), which
+//!   [`ModelStore::remove_stale_temp_files`] removes at the next start.
 //! - **No escape**: every relative path handed to [`ModelStore`] must be made of plain
 //!   components whose names pass [`validate_name`] (`[a-z0-9_-]{1,64}`, plus a short lowercase
 //!   extension on the last one), so a client-chosen class, task or id cannot reach outside the
@@ -18,9 +20,11 @@
 
 mod atomic;
 mod model_store;
+mod stale;
 
 pub use atomic::write_atomic;
 pub use model_store::{class_path, ModelStore, CLASSES_DIR};
+pub use stale::STALE_AFTER;
 
 use std::path::PathBuf;
 

@@ -160,6 +160,12 @@ impl ModelStore {
         }
     }
 
+    /// Removes the temporary files that writers killed mid-write left behind (see
+    /// [`STALE_AFTER`](super::STALE_AFTER) for which are stale) and returns their paths.
+    pub fn remove_stale_temp_files(&self) -> Result<Vec<PathBuf>, StoreError> {
+        super::stale::remove_stale_temp_files(&self.root)
+    }
+
     /// Loads every `classes/<name>.json`, checks that the file name matches the class name,
     /// validates each definition and the borrowing between them.
     pub fn classes(&self) -> Result<BTreeMap<String, ClassDef>, StoreError> {

@@ -26,7 +26,7 @@ pub mod train;
 
 pub use exemplar::Exemplar;
 pub use model::{KeypointDensity, LinkModel, TaskModel};
-pub use registry::{AddedExemplar, ModelRegistry, ResolvedModel};
+pub use registry::{AddedExemplar, ModelRegistry, Reconciled, ResolvedModel};
 pub use train::{train, train_with, FitMethod, TrainConfig};
 
 use crate::keypoints::KeypointError;

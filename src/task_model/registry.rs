@@ -123,6 +123,17 @@ pub struct AddedExemplar {
     pub model: Arc<TaskModel>,
 }
 
+/// One (class, task) that [`ModelRegistry::reconcile`] found out of step with its files.
+#[derive(Debug)]
+pub struct Reconciled {
+    /// Object class.
+    pub class: String,
+    /// Task.
+    pub task: String,
+    /// The refitted model, or why it could not be refitted.
+    pub result: Result<Arc<TaskModel>, TaskModelError>,
+}
+
 /// Relative path of a model file.
 pub fn model_path(class: &str, task: &str) -> PathBuf {
     Path::new("task_models")
@@ -319,6 +330,44 @@ impl ModelRegistry {
                 Err(e)
             }
         }
+    }
+
+    /// Makes every model's `exemplar_ids` match the exemplar files on disk, refitting the
+    /// (class, task)s where they differ. A writer killed between storing an exemplar (or
+    /// removing one) and storing the refitted model leaves exactly that difference; the
+    /// exemplar was validated before it was written, so refitting with it is what the
+    /// interrupted upload would have done (a retried upload then finds it stored).
+    ///
+    /// Returns one entry per (class, task) looked at and changed: the refitted model, or
+    /// the error that kept it stale (the old model keeps serving).
+    pub fn reconcile(&mut self, store: &ModelStore) -> Vec<Reconciled> {
+        let mut out = Vec::new();
+        let classes: Vec<Arc<ClassDef>> = self.classes.values().cloned().collect();
+        for class in classes {
+            for task in &class.tasks {
+                if class.borrow.contains_key(task) {
+                    continue;
+                }
+                let on_disk = self.exemplar_ids(&class.name, task);
+                let key = (class.name.clone(), task.clone());
+                let indexed = self.models.get(&key).map(|m| m.exemplar_ids.clone());
+                let consistent = match &indexed {
+                    Some(ids) => *ids == on_disk,
+                    None => on_disk.is_empty(),
+                };
+                // With no exemplar left there is nothing to refit from: keep the model.
+                if consistent || on_disk.is_empty() {
+                    continue;
+                }
+                let result = self.refit(store, &class, task);
+                out.push(Reconciled {
+                    class: class.name.clone(),
+                    task: task.clone(),
+                    result,
+                });
+            }
+        }
+        out
     }
 
     /// A stored exemplar by id.
