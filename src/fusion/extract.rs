@@ -108,12 +108,12 @@ impl PsdfGrid {
         let points: Vec<Point3> = per_point.iter().map(|s| s.0).collect();
         let index = PointIndex::new(&points);
         let variation = surface_variation(&points, &index, config.variation_k);
-        let surface = Surface {
-            normals: per_point.iter().map(|s| s.1).collect(),
-            uncertainty_m: per_point.iter().map(|s| s.2).collect(),
+        let surface = Surface::observed(
             points,
+            per_point.iter().map(|s| s.1).collect(),
+            per_point.iter().map(|s| s.2).collect(),
             variation,
-        };
+        );
         Ok(Extraction {
             mesh,
             vertex_sigma_m: raw.vertex_sigma_m,

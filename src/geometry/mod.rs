@@ -19,7 +19,7 @@ pub mod variation;
 pub use mesh::{MeshError, TriMesh};
 pub use obb::OrientedBox;
 pub use pose::{pose_from_parts, pose_to_parts, PoseError, PoseJson};
-pub use surface::{Surface, SurfaceError};
+pub use surface::{PointOrigin, Surface, SurfaceError};
 
 /// A point in 3-D (metres).
 pub type Point3 = nalgebra::Point3<f64>;

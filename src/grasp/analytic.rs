@@ -80,12 +80,13 @@ pub fn sampled_surface(mesh: &TriMesh, count: usize, sigma_m: f64, seed: u64) ->
         .iter()
         .map(|&(_, t)| mesh.triangle_normal(t))
         .collect();
-    Surface {
-        points: samples.iter().map(|&(p, _)| p).collect(),
-        uncertainty_m: vec![sigma_m; normals.len()],
-        variation: vec![0.0; normals.len()],
+    let n = normals.len();
+    Surface::observed(
+        samples.iter().map(|&(p, _)| p).collect(),
         normals,
-    }
+        vec![sigma_m; n],
+        vec![0.0; n],
+    )
 }
 
 #[cfg(test)]

@@ -1,5 +1,10 @@
 //! Class definitions: the top level of the representation (sec. III-A) and the skeleton that
 //! ties keypoints together (sec. III-C). Stored as `models/classes/<class>.json`.
+//!
+//! Beyond the paper, a class also says which shape priors predict the surface no camera saw
+//! (`completion`: revolution about a skeleton axis, mirror about a link's plane, the table as
+//! support plane). That is data about the class, like its links, so it lives here and is
+//! validated against the class's keypoints and links; `crate::completion` applies it.
 
 use super::KeypointError;
 use crate::store::validate_name;
@@ -29,6 +34,54 @@ pub struct ClassDef {
     /// Tasks whose model is borrowed from another class, by task name.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub borrow: BTreeMap<String, Borrow>,
+    /// Shape priors that predict the unseen surface (empty: nothing is completed).
+    #[serde(default, skip_serializing_if = "CompletionPriors::is_empty")]
+    pub completion: CompletionPriors,
+}
+
+/// Which symmetries of the class predict the surface no camera saw, and whether the object
+/// rests on the table (so nothing lies below it and its base is on it).
+#[derive(Debug, Clone, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompletionPriors {
+    /// The object rests on the support plane: completion never goes below it, and the
+    /// footprint where the object touches it is closed by a base on the plane.
+    #[serde(default)]
+    pub support_plane: bool,
+    /// Per-link symmetries, applied to the observed surface nearest that link.
+    #[serde(default)]
+    pub symmetries: Vec<Symmetry>,
+}
+
+impl CompletionPriors {
+    /// True when the class declares no prior at all.
+    pub fn is_empty(&self) -> bool {
+        !self.support_plane && self.symmetries.is_empty()
+    }
+}
+
+/// One symmetry, tied to one skeleton link `from -> to`.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct Symmetry {
+    /// What kind of symmetry.
+    pub kind: SymmetryKind,
+    /// The link's reference keypoint.
+    pub from: String,
+    /// The link's other keypoint.
+    pub to: String,
+}
+
+/// The symmetries a link can have.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum SymmetryKind {
+    /// A surface of revolution about the line `from -> to` (a cup's body, a handle).
+    Revolution,
+    /// Mirror symmetry about the x–y plane of the link's keypoint frame: the plane through
+    /// the three keypoints, or through the link and the object's widest principal axis
+    /// (a flat tool's mid-plane).
+    Mirror,
 }
 
 /// A skeleton link: a segment between two keypoints that defines a frame at `from`.
@@ -157,6 +210,49 @@ impl ClassDef {
         }
         for (task, borrow) in &self.borrow {
             self.validate_borrow_locally(task, borrow)?;
+        }
+        self.validate_completion()
+    }
+
+    /// The class link a symmetry is tied to.
+    pub fn symmetry_link(&self, symmetry: &Symmetry) -> Option<&Link> {
+        self.links
+            .iter()
+            .find(|l| l.from == symmetry.from && l.to == symmetry.to)
+    }
+
+    fn validate_completion(&self) -> Result<(), KeypointError> {
+        let mut seen = BTreeSet::new();
+        for symmetry in &self.completion.symmetries {
+            for name in [&symmetry.from, &symmetry.to] {
+                if self.keypoint_index(name).is_none() {
+                    return Err(KeypointError::UnknownKeypoint {
+                        context: format!(
+                            "class {:?}, completion symmetry {:?} -> {:?}",
+                            self.name, symmetry.from, symmetry.to
+                        ),
+                        name: name.clone(),
+                    });
+                }
+            }
+            let bad = |why: String| KeypointError::BadSymmetry {
+                class: self.name.clone(),
+                from: symmetry.from.clone(),
+                to: symmetry.to.clone(),
+                why,
+            };
+            if self.symmetry_link(symmetry).is_none() {
+                return Err(bad(format!(
+                    "is not one of the class's links {:?}",
+                    self.links
+                        .iter()
+                        .map(|l| format!("{} -> {}", l.from, l.to))
+                        .collect::<Vec<_>>()
+                )));
+            }
+            if !seen.insert((symmetry.from.as_str(), symmetry.to.as_str())) {
+                return Err(bad("the link has more than one symmetry".into()));
+            }
         }
         Ok(())
     }

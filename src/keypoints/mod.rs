@@ -22,7 +22,9 @@ pub mod frame;
 mod multiview;
 mod triangulate;
 
-pub use class_def::{validate_borrows, Borrow, ClassDef, Link};
+pub use class_def::{
+    validate_borrows, Borrow, ClassDef, CompletionPriors, Link, Symmetry, SymmetryKind,
+};
 pub use frame::{
     distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
     LINK_TIE_TOLERANCE_M,
@@ -94,6 +96,18 @@ pub enum KeypointError {
         class: String,
         /// The borrowed task.
         task: String,
+        /// What is wrong.
+        why: String,
+    },
+    /// A completion symmetry is inconsistent (not on a class link, listed twice).
+    #[error("class {class:?}: completion symmetry {from:?} -> {to:?}: {why}")]
+    BadSymmetry {
+        /// The class.
+        class: String,
+        /// The link's reference keypoint.
+        from: String,
+        /// The link's other keypoint.
+        to: String,
         /// What is wrong.
         why: String,
     },
