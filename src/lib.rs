@@ -15,6 +15,7 @@
 
 pub mod camera;
 pub mod capture;
+pub mod completion;
 pub mod eval;
 pub mod fusion;
 pub mod geometry;

@@ -8,6 +8,8 @@
 //! - [`triangulate`]: confidence-weighted linear DLT, then Levenberg–Marquardt on the
 //!   reprojection error, with robust rejection of outlier observations and a cheirality check.
 //!   The paper only says "we triangulate"; the robust steps are ours (see [`triangulate`]).
+//! - [`lift_single_view`]: with one RGB-D view, each 2-D keypoint takes the median depth
+//!   under it (a departure: the paper always has several views).
 //! - [`link_frame`]: origin at the link's reference keypoint, x along the link, y/z from the
 //!   plane through a third keypoint, or (no usable third keypoint) from the principal axes of
 //!   the object's points, with deterministic signs (see the [`frame`] module header).
@@ -19,6 +21,7 @@
 
 mod class_def;
 pub mod frame;
+mod lift;
 mod multiview;
 mod triangulate;
 
@@ -29,6 +32,7 @@ pub use frame::{
     distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
     LINK_TIE_TOLERANCE_M,
 };
+pub use lift::{lift_single_view, LiftConfig};
 pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
 
 use std::collections::BTreeMap;
@@ -109,6 +113,14 @@ pub enum KeypointError {
         /// The link's other keypoint.
         to: String,
         /// What is wrong.
+        why: String,
+    },
+    /// A single view's keypoint has no valid depth under it, so it cannot be lifted to 3-D.
+    #[error("keypoint {name:?} cannot be lifted from the single view: {why}")]
+    NoDepth {
+        /// The keypoint.
+        name: String,
+        /// What the depth window held.
         why: String,
     },
     /// A keypoint the computation needs is not in the keypoint set.

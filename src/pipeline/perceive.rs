@@ -7,10 +7,21 @@
 //! detections, with keypoints given directly in 3-D taking precedence. Missing keypoints are
 //! reported in `keypoints.missing`, not guessed and not an error here: whether they matter
 //! depends on the task model that is applied next.
+//!
+//! Completion (`crate::completion`) runs last, on by default ([`PerceiveOptions`]): the
+//! completed points are appended to the surface (flagged `PointOrigin::Completed`, so every
+//! later stage scores them too) and the completed mesh is kept beside the observed one.
+//! With a single frame, 2-D keypoints are lifted with the depth under them instead of
+//! triangulated (`keypoints::lift_single_view`).
 
 use crate::camera::Frame;
+use crate::completion::{complete, Completion, CompletionConfig, CompletionError};
 use crate::fusion::{ExtractConfig, Extraction, FusionConfig, FusionError, PsdfGrid};
-use crate::keypoints::{triangulate, ClassDef, Keypoints3d, Triangulation, TriangulationConfig};
+use crate::geometry::{Plane, TriMesh};
+use crate::keypoints::{
+    lift_single_view, triangulate, ClassDef, KeypointError, Keypoints3d, LiftConfig,
+    Triangulation, TriangulationConfig,
+};
 
 /// Why perception failed.
 #[derive(Debug, thiserror::Error)]
@@ -24,6 +35,34 @@ pub enum PerceiveError {
     /// Extraction gave no surface points.
     #[error("the extracted surface is empty (is the object in view and inside the depth range?)")]
     EmptySurface,
+    /// A keypoint of a single view could not be lifted to 3-D.
+    #[error("keypoints: {0}")]
+    Keypoints(#[from] KeypointError),
+    /// Shape completion failed.
+    #[error("completion: {0}")]
+    Completion(#[from] CompletionError),
+}
+
+/// Perception settings beyond fusion and extraction.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PerceiveOptions {
+    /// Shape completion; `None` switches it off.
+    pub completion: Option<CompletionConfig>,
+    /// The support plane the object rests on (world frame).
+    pub table: Plane,
+    /// Lifting of 2-D keypoints when there is a single frame.
+    pub lift: LiftConfig,
+}
+
+impl Default for PerceiveOptions {
+    /// Completion on, the table at z = 0 (the world convention of `geometry`).
+    fn default() -> Self {
+        PerceiveOptions {
+            completion: Some(CompletionConfig::default()),
+            table: Plane::table_z0(),
+            lift: LiftConfig::default(),
+        }
+    }
 }
 
 /// The recovered surface and keypoints of one object.
@@ -33,10 +72,25 @@ pub struct Perception {
     pub extraction: Extraction,
     /// Triangulated (or given) 3-D keypoints, and what is missing.
     pub keypoints: Triangulation,
+    /// The predicted unseen surface (its points are also in `extraction.surface`); `None`
+    /// when completion is off.
+    pub completion: Option<Completion>,
+}
+
+impl Perception {
+    /// The observed mesh with the completed one appended: what a finger can close on.
+    pub fn mesh_with_completion(&self) -> TriMesh {
+        let mut mesh = self.extraction.mesh.clone();
+        if let Some(c) = &self.completion {
+            mesh.append(&c.mesh);
+        }
+        mesh
+    }
 }
 
 /// Extracts the surface from a fused grid and triangulates `class`'s keypoints from the
-/// frames' 2-D detections (`given_3d` are used as they are).
+/// frames' 2-D detections (`given_3d` are used as they are), then completes the surface,
+/// with the default [`PerceiveOptions`].
 pub fn perceive(
     grid: &PsdfGrid,
     frames_keypoints: &[Frame],
@@ -44,22 +98,61 @@ pub fn perceive(
     given_3d: &Keypoints3d,
     extract: &ExtractConfig,
 ) -> Result<Perception, PerceiveError> {
+    perceive_with(
+        grid,
+        frames_keypoints,
+        class,
+        given_3d,
+        extract,
+        &PerceiveOptions::default(),
+    )
+}
+
+/// [`perceive`] with explicit options.
+pub fn perceive_with(
+    grid: &PsdfGrid,
+    frames_keypoints: &[Frame],
+    class: &ClassDef,
+    given_3d: &Keypoints3d,
+    extract: &ExtractConfig,
+    options: &PerceiveOptions,
+) -> Result<Perception, PerceiveError> {
     if grid.frames_integrated() == 0 {
         return Err(PerceiveError::NoFrames);
     }
-    let extraction = grid.extract(extract)?;
+    let mut extraction = grid.extract(extract)?;
     if extraction.surface.is_empty() {
         return Err(PerceiveError::EmptySurface);
     }
-    let keypoints = triangulate(
-        frames_keypoints,
-        &class.keypoints,
-        given_3d,
-        &TriangulationConfig::default(),
-    );
+    let keypoints = match frames_keypoints {
+        [single] => lift_single_view(single, &class.keypoints, given_3d, &options.lift)?,
+        _ => triangulate(
+            frames_keypoints,
+            &class.keypoints,
+            given_3d,
+            &TriangulationConfig::default(),
+        ),
+    };
+    // Completion: one call, its points appended to the surface the later stages read.
+    let completion = match &options.completion {
+        Some(config) => {
+            let completion = complete(
+                &extraction,
+                &keypoints.keypoints,
+                class,
+                Some(&options.table),
+                None,
+                config,
+            )?;
+            extraction.surface.append(&completion.surface);
+            Some(completion)
+        }
+        None => None,
+    };
     Ok(Perception {
         extraction,
         keypoints,
+        completion,
     })
 }
 
@@ -72,6 +165,25 @@ pub fn perceive_frames(
     given_3d: &Keypoints3d,
     extract: &ExtractConfig,
 ) -> Result<Perception, PerceiveError> {
+    perceive_frames_with(
+        frames,
+        fusion,
+        class,
+        given_3d,
+        extract,
+        &PerceiveOptions::default(),
+    )
+}
+
+/// [`perceive_frames`] with explicit options.
+pub fn perceive_frames_with(
+    frames: &[Frame],
+    fusion: &FusionConfig,
+    class: &ClassDef,
+    given_3d: &Keypoints3d,
+    extract: &ExtractConfig,
+    options: &PerceiveOptions,
+) -> Result<Perception, PerceiveError> {
     if frames.is_empty() {
         return Err(PerceiveError::NoFrames);
     }
@@ -79,5 +191,5 @@ pub fn perceive_frames(
     for frame in frames {
         grid.integrate(frame)?;
     }
-    perceive(&grid, frames, class, given_3d, extract)
+    perceive_with(&grid, frames, class, given_3d, extract, options)
 }

@@ -234,6 +234,9 @@ impl From<PerceiveError> for ServiceError {
             PerceiveError::NoFrames | PerceiveError::EmptySurface => {
                 ServiceError::FailedPrecondition(err.to_string())
             }
+            // A single view's keypoint with no depth under it: the request's keypoints.
+            PerceiveError::Keypoints(_) => ServiceError::InvalidArgument(err.to_string()),
+            PerceiveError::Completion(_) => ServiceError::Internal(err.to_string()),
         }
     }
 }

@@ -1,0 +1,218 @@
+//! Surfaces of revolution: the axis from the keypoints (snapped upright on a support plane,
+//! re-centred by a circle fit), the radius profile along it, and rotated copies of the
+//! observed surface that lies on the profile.
+
+use super::assemble::Assembler;
+use super::CompletionConfig;
+use crate::geometry::{Plane, Point3, TriMesh, UnitVector3, Vector3};
+use crate::keypoints::{Keypoints3d, Symmetry};
+use nalgebra::{Matrix3, Rotation3, Vector3 as V3};
+
+/// A keypoint axis within this angle of the support plane's normal is taken as the normal.
+pub const UPRIGHT_SNAP_RAD: f64 = 20.0 * std::f64::consts::PI / 180.0;
+/// Observed surface up to this fraction of the link's length beyond either keypoint still
+/// belongs to the body (a keypoint lifted from one view can sit short of the rim).
+const AXIAL_MARGIN: f64 = 0.3;
+/// Radius profile bins along the axis, per link length.
+const PROFILE_BINS_PER_LINK: f64 = 20.0;
+/// A vertex farther out than the profile by this fraction of its radius (plus two mesh
+/// edges) is not on the body of revolution (a handle, a knob) and is not revolved.
+const PROFILE_TOLERANCE: f64 = 0.1;
+/// Trimming rounds of the circle fit, and the residual multiple of the median kept.
+const FIT_ROUNDS: usize = 3;
+const FIT_TRIM: f64 = 2.5;
+/// Fewest points for a circle fit worth trusting.
+const MIN_FIT_POINTS: usize = 12;
+
+/// Algebraic (Kåsa) circle fit: centre and radius of `xy`, least squares on
+/// x² + y² + D x + E y + F = 0.
+fn fit_circle(xy: &[(f64, f64)]) -> Option<((f64, f64), f64)> {
+    if xy.len() < 3 {
+        return None;
+    }
+    let mut ata = Matrix3::zeros();
+    let mut atb = V3::zeros();
+    for &(x, y) in xy {
+        let row = V3::new(x, y, 1.0);
+        ata += row * row.transpose();
+        atb += row * -(x * x + y * y);
+    }
+    let solution = ata.lu().solve(&atb)?;
+    let (cx, cy) = (-solution[0] / 2.0, -solution[1] / 2.0);
+    let r2 = cx * cx + cy * cy - solution[2];
+    (r2.is_finite() && r2 > 0.0).then(|| ((cx, cy), r2.sqrt()))
+}
+
+/// Circle fit with trimming of outliers (a handle, the inside of a base).
+fn robust_circle(xy: &[(f64, f64)], floor_m: f64) -> Option<((f64, f64), f64, usize)> {
+    let mut kept: Vec<(f64, f64)> = xy.to_vec();
+    let mut fit = fit_circle(&kept)?;
+    for _ in 0..FIT_ROUNDS {
+        let residual = |p: &(f64, f64)| ((p.0 - fit.0 .0).hypot(p.1 - fit.0 .1) - fit.1).abs();
+        let mut residuals: Vec<f64> = xy.iter().map(residual).collect();
+        let mid = residuals.len() / 2;
+        let (_, median, _) = residuals.select_nth_unstable_by(mid, f64::total_cmp);
+        let limit = (FIT_TRIM * *median).max(floor_m);
+        kept = xy.iter().copied().filter(|p| residual(p) <= limit).collect();
+        if kept.len() < MIN_FIT_POINTS {
+            return None;
+        }
+        fit = fit_circle(&kept)?;
+    }
+    Some((fit.0, fit.1, kept.len()))
+}
+
+/// Two unit vectors completing `d` to a right-handed orthonormal basis.
+fn perpendicular_basis(d: &Vector3) -> (Vector3, Vector3) {
+    let helper = if d.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = d.cross(&helper).normalize();
+    let e2 = d.cross(&e1);
+    (e1, e2)
+}
+
+/// Adds the rotated copies of the body's observed surface; returns (triangles added, note).
+pub(super) fn revolve(
+    assembler: &mut Assembler,
+    observed: &TriMesh,
+    keypoints: &Keypoints3d,
+    symmetry: &Symmetry,
+    support: Option<&Plane>,
+    config: &CompletionConfig,
+) -> (usize, String) {
+    let (Some(a), Some(b)) = (keypoints.get(&symmetry.from), keypoints.get(&symmetry.to)) else {
+        return (0, "a keypoint of the axis is missing: nothing revolved".into());
+    };
+    let length = (b - a).norm();
+    if !(length.is_finite() && length > 1e-3) {
+        return (
+            0,
+            format!("the axis keypoints are {length:.4} m apart: no axis"),
+        );
+    }
+    let mut d = (b - a) / length;
+    let mut notes = Vec::new();
+    if let Some(plane) = support {
+        let cos = d.dot(&plane.normal);
+        if cos.abs() >= UPRIGHT_SNAP_RAD.cos() {
+            notes.push(format!(
+                "axis snapped to the support normal ({:.1}° off)",
+                cos.abs().clamp(-1.0, 1.0).acos().to_degrees()
+            ));
+            d = plane.normal.into_inner() * cos.signum();
+        }
+    }
+    let (e1, e2) = perpendicular_basis(&d);
+    let axial = |p: &Point3| (p - a).dot(&d);
+    let in_range = |t: f64| t >= -AXIAL_MARGIN * length && t <= (1.0 + AXIAL_MARGIN) * length;
+    let candidates: Vec<usize> = (0..observed.vertices.len())
+        .filter(|&i| in_range(axial(&observed.vertices[i])))
+        .collect();
+    let xy: Vec<(f64, f64)> = candidates
+        .iter()
+        .map(|&i| {
+            let v = observed.vertices[i] - a;
+            (v.dot(&e1), v.dot(&e2))
+        })
+        .collect();
+    let floor = 2.0 * assembler.edge_m;
+    let centre = match robust_circle(&xy, floor) {
+        Some(((cx, cy), r, n)) if (cx.hypot(cy)) <= length => {
+            notes.push(format!(
+                "re-centred by a circle fit: radius {:.1} mm over {n} points, {:.1} mm from the keypoint line",
+                r * 1e3,
+                cx.hypot(cy) * 1e3
+            ));
+            a + e1 * cx + e2 * cy
+        }
+        _ => {
+            notes.push("circle fit not usable: axis through the keypoints".into());
+            *a
+        }
+    };
+    let radius = |p: &Point3| {
+        let v = p - centre;
+        (v - d * v.dot(&d)).norm()
+    };
+    let bins = PROFILE_BINS_PER_LINK;
+    let bin_of = |t: f64| ((t / length + AXIAL_MARGIN) * bins).floor().max(0.0) as usize;
+    let bin_count = ((1.0 + 2.0 * AXIAL_MARGIN) * bins).ceil() as usize + 1;
+    let mut per_bin: Vec<Vec<f64>> = vec![Vec::new(); bin_count];
+    for &i in &candidates {
+        let p = &observed.vertices[i];
+        per_bin[bin_of(axial(p)).min(bin_count - 1)].push(radius(p));
+    }
+    let profile: Vec<Option<f64>> = per_bin
+        .iter_mut()
+        .map(|r| {
+            if r.len() < 5 {
+                return None;
+            }
+            let mid = r.len() / 2;
+            let (_, median, _) = r.select_nth_unstable_by(mid, f64::total_cmp);
+            Some(*median)
+        })
+        .collect();
+    let mut on_body = vec![false; observed.vertices.len()];
+    for &i in &candidates {
+        let p = &observed.vertices[i];
+        if let Some(reference) = profile[bin_of(axial(p)).min(bin_count - 1)] {
+            on_body[i] = radius(p) <= reference * (1.0 + PROFILE_TOLERANCE) + floor;
+        }
+    }
+    let body: Vec<[Point3; 3]> = observed
+        .triangles
+        .iter()
+        .filter(|t| t.iter().all(|&v| on_body[v as usize]))
+        .map(|t| t.map(|v| observed.vertices[v as usize]))
+        .collect();
+    let axis = UnitVector3::new_unchecked(d);
+    let steps = config.revolution_steps;
+    let mut order = Vec::with_capacity(steps);
+    for k in 1..=steps / 2 {
+        order.push(k);
+        if steps - k != k {
+            order.push(steps - k);
+        }
+    }
+    let mut added = 0;
+    for k in order {
+        let angle = std::f64::consts::TAU * k as f64 / steps as f64;
+        let rotation = Rotation3::from_axis_angle(&axis, angle);
+        let batch: Vec<[Point3; 3]> = body
+            .iter()
+            .map(|tri| tri.map(|p| centre + rotation * (p - centre)))
+            .collect();
+        added += assembler.offer(&batch);
+    }
+    notes.push(format!(
+        "{} of {} observed triangles on the body revolved in {steps} steps",
+        body.len(),
+        observed.triangles.len()
+    ));
+    (added, notes.join("; "))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn circle_fit_recovers_centre_and_radius_from_a_half_arc_with_outliers() {
+        let mut xy: Vec<(f64, f64)> = (0..60)
+            .map(|i| {
+                let t = std::f64::consts::PI * i as f64 / 59.0;
+                (0.01 + 0.04 * t.cos(), -0.02 + 0.04 * t.sin())
+            })
+            .collect();
+        // A handle sticking out on one side.
+        xy.extend((0..8).map(|i| (0.07 + 0.002 * i as f64, -0.02)));
+        let ((cx, cy), r, _) = robust_circle(&xy, 0.001).expect("fit");
+        assert!((cx - 0.01).abs() < 1e-4, "cx {cx}");
+        assert!((cy + 0.02).abs() < 1e-4, "cy {cy}");
+        assert!((r - 0.04).abs() < 1e-4, "r {r}");
+    }
+}

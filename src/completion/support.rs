@@ -1,0 +1,125 @@
+//! The support plane: the footprint where the object touches the table is closed by a base
+//! on the plane, facing down.
+
+use super::assemble::Assembler;
+use crate::geometry::{Plane, Point3, TriMesh, Vector3};
+
+/// Points up to this many covered radii above the plane are touching it.
+const CONTACT_BAND_RADII: f64 = 2.0;
+
+/// Andrew's monotone chain: the convex hull of 2-D points, counter-clockwise.
+fn convex_hull(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
+    points.sort_by(|a, b| a.0.total_cmp(&b.0).then(a.1.total_cmp(&b.1)));
+    points.dedup();
+    if points.len() < 3 {
+        return points;
+    }
+    let cross = |o: (f64, f64), a: (f64, f64), b: (f64, f64)| {
+        (a.0 - o.0) * (b.1 - o.1) - (a.1 - o.1) * (b.0 - o.0)
+    };
+    let mut hull: Vec<(f64, f64)> = Vec::with_capacity(2 * points.len());
+    for pass in 0..2 {
+        let start = hull.len();
+        let iter: Box<dyn Iterator<Item = &(f64, f64)>> = if pass == 0 {
+            Box::new(points.iter())
+        } else {
+            Box::new(points.iter().rev())
+        };
+        for &p in iter {
+            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+                hull.pop();
+            }
+            hull.push(p);
+        }
+        hull.pop();
+    }
+    hull
+}
+
+fn inside_convex(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
+    let n = hull.len();
+    (0..n).all(|i| {
+        let (a, b) = (hull[i], hull[(i + 1) % n]);
+        (b.0 - a.0) * (p.1 - a.1) - (b.1 - a.1) * (p.0 - a.0) >= 0.0
+    })
+}
+
+/// Closes the footprint of `observed` and the completed surface so far on `plane`; returns
+/// (triangles added, note).
+pub(super) fn close_base(assembler: &mut Assembler, observed: &TriMesh, plane: &Plane) -> (usize, String) {
+    let band = CONTACT_BAND_RADII * assembler.covered_radius_m();
+    let all: Vec<Point3> = observed
+        .vertices
+        .iter()
+        .chain(assembler.completed_vertices())
+        .copied()
+        .collect();
+    let lowest = all
+        .iter()
+        .map(|p| plane.signed_distance_m(p))
+        .fold(f64::INFINITY, f64::min);
+    let n: Vector3 = plane.normal.into_inner();
+    let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let e1 = n.cross(&helper).normalize();
+    let e2 = n.cross(&e1);
+    let origin = Point3::from(n * plane.offset_m);
+    let footprint: Vec<(f64, f64)> = all
+        .iter()
+        .filter(|p| plane.signed_distance_m(p) <= band)
+        .map(|p| {
+            let v = p - origin;
+            (v.dot(&e1), v.dot(&e2))
+        })
+        .collect();
+    if footprint.len() < 3 {
+        return (
+            0,
+            format!(
+                "the object does not touch the support plane (lowest point {:.1} mm above it): no base",
+                lowest * 1e3
+            ),
+        );
+    }
+    let hull = convex_hull(footprint);
+    if hull.len() < 3 {
+        return (0, "the footprint on the support plane is degenerate: no base".into());
+    }
+    let cell = assembler.covered_radius_m();
+    let (min_u, max_u) = hull.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
+    let (min_v, max_v) = hull.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    let at = |u: f64, v: f64| origin + e1 * u + e2 * v;
+    let mut batch = Vec::new();
+    let (nu, nv) = (((max_u - min_u) / cell).ceil() as usize, ((max_v - min_v) / cell).ceil() as usize);
+    for i in 0..nu {
+        for j in 0..nv {
+            let (u0, v0) = (min_u + i as f64 * cell, min_v + j as f64 * cell);
+            let (u1, v1) = (u0 + cell, v0 + cell);
+            if ![(u0, v0), (u1, v0), (u0, v1), (u1, v1)].iter().all(|&c| inside_convex(&hull, c)) {
+                continue;
+            }
+            // e1 × e2 = n, so (00, 11, 10) winds to face -n, into the table.
+            batch.push([at(u0, v0), at(u1, v1), at(u1, v0)]);
+            batch.push([at(u0, v0), at(u0, v1), at(u1, v1)]);
+        }
+    }
+    let offered = batch.len();
+    let added = assembler.offer(&batch);
+    (
+        added,
+        format!("footprint of {} hull corners closed on the plane ({offered} cells offered)", hull.len()),
+    )
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn hull_of_a_square_with_inner_points_is_its_corners() {
+        let points = vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.5, 0.5), (0.2, 0.7)];
+        let hull = convex_hull(points);
+        assert_eq!(hull.len(), 4);
+        assert!(inside_convex(&hull, (0.5, 0.5)));
+        assert!(!inside_convex(&hull, (1.5, 0.5)));
+    }
+}
