@@ -32,6 +32,7 @@
 //! (eq. 4) discounts them without zeroing them.
 
 mod assemble;
+pub mod metrics;
 mod mirror;
 mod revolution;
 mod support;
