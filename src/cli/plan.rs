@@ -5,10 +5,11 @@
 
 use anyhow::{bail, Context};
 use keygrasp::capture::Capture;
-use keygrasp::fusion::{reconstruct, ExtractConfig, Extraction, FusionConfig};
+use keygrasp::fusion::{ExtractConfig, Extraction, FusionConfig};
 use keygrasp::geometry::Plane;
 use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig, PlanningScene};
-use keygrasp::keypoints::{triangulate, ClassDef, TriangulationConfig};
+use keygrasp::keypoints::ClassDef;
+use keygrasp::pipeline::perceive::{perceive_frames_with, PerceiveOptions};
 use keygrasp::pipeline::plan::{plan, PlanReport, TaskScorer};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::store::ModelStore;
@@ -87,18 +88,22 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .with_table(Some(table));
 
-    let extraction = reconstruct(
+    // Perception with shape completion: the completed points join the surface and the
+    // completed mesh the closing geometry.
+    let perception = perceive_frames_with(
         &capture.frames,
         &FusionConfig::default(),
-        &ExtractConfig::default(),
-    )
-    .context("fusing the capture")?;
-    let keypoints = triangulate(
-        &capture.frames,
-        &class.keypoints,
+        class,
         &capture.keypoints_3d,
-        &TriangulationConfig::default(),
-    );
+        &ExtractConfig::default(),
+        &PerceiveOptions {
+            table,
+            ..PerceiveOptions::default()
+        },
+    )
+    .context("perceiving the capture")?;
+    let closing_mesh = perception.mesh_with_completion();
+    let (extraction, keypoints) = (perception.extraction, perception.keypoints);
     let scorer = task_scorer(&store, &class.name, &args.task, args.baseline)?;
     let config = PlannerConfig {
         baseline: args.baseline,
@@ -107,7 +112,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..PlannerConfig::default()
     };
     let indexing = std::time::Instant::now();
-    let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+    let scene = PlanningScene::new(&extraction.surface, &closing_mesh, &table)?;
     let setup_ms = indexing.elapsed().as_secs_f64() * 1e3;
     let mut report = plan(
         &extraction,

@@ -2,15 +2,18 @@
 //! task model — the heatmap of the paper's Fig. 3 and 4 as a PLY (float property `score`,
 //! colours lighter-is-better, keypoints in a sidecar JSON) and a PNG a person can look at.
 //! With a synthetic capture's ground truth it also prints the mean score per part.
+//! The surface includes the completed points (unless `--no-completion`): the PLY marks them
+//! with `completed` = 1 and the PNG draws them paler.
 
 use anyhow::Context;
 use keygrasp::capture::Capture;
 use keygrasp::fusion::{ExtractConfig, FusionConfig};
-use keygrasp::geometry::ply::{write_points, PointProperty};
-use keygrasp::pipeline::perceive::perceive_frames;
+use keygrasp::geometry::ply::{origin_flags, write_points_to, ByteProperty, PointProperty};
+use keygrasp::geometry::{Plane, PointOrigin};
+use keygrasp::pipeline::perceive::{perceive_frames_with, PerceiveOptions};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
-use keygrasp::viz::heatmap::{render_heatmap, score_colour, HeatmapScene, ViewConfig};
+use keygrasp::viz::heatmap::{render_heatmap_with_origin, score_colour, HeatmapScene, ViewConfig};
 use parry3d_f64::query::PointQueryWithLocation;
 use std::collections::BTreeMap;
 use std::path::PathBuf;
@@ -36,6 +39,9 @@ pub struct Args {
     /// Write a rendered heatmap here (PNG).
     #[arg(long)]
     png: Option<PathBuf>,
+    /// Score the observed surface only: no shape completion.
+    #[arg(long)]
+    no_completion: bool,
 }
 
 /// Runs fusion, triangulation and scoring and writes the requested files.
@@ -59,12 +65,20 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         variation_k: 20,
         seed: 0,
     };
-    let perception = perceive_frames(
+    let mut options = PerceiveOptions {
+        table: capture.table.unwrap_or_else(Plane::table_z0),
+        ..PerceiveOptions::default()
+    };
+    if args.no_completion {
+        options.completion = None;
+    }
+    let perception = perceive_frames_with(
         &capture.frames,
         &fusion,
         &class,
         &capture.keypoints_3d,
         &extract,
+        &options,
     )?;
     let surface = &perception.extraction.surface;
     let keypoints = &perception.keypoints.keypoints;
@@ -86,6 +100,19 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         mean,
         100.0 * high as f64 / scores.len() as f64
     );
+    let completed: Vec<f64> = scores
+        .iter()
+        .zip(&surface.origin)
+        .filter(|(_, o)| **o == PointOrigin::Completed)
+        .map(|(s, _)| *s)
+        .collect();
+    if !completed.is_empty() {
+        println!(
+            "  {} of the points are completed, mean T {:.3} on them",
+            completed.len(),
+            completed.iter().sum::<f64>() / completed.len() as f64
+        );
+    }
     for (name, p) in keypoints {
         let rms = perception.keypoints.rms_reprojection_px.get(name);
         println!(
@@ -124,7 +151,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     }
     if let Some(path) = &args.ply {
         let colours: Vec<[u8; 3]> = scores.iter().map(|&s| score_colour(s)).collect();
-        write_points(
+        let flags = origin_flags(&surface.origin);
+        let io = |e: std::io::Error| anyhow::anyhow!("writing {}: {e}", path.display());
+        let mut out = std::io::BufWriter::new(std::fs::File::create(path).map_err(io)?);
+        write_points_to(
+            &mut out,
             path,
             &surface.points,
             Some(&surface.normals),
@@ -143,7 +174,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                     values: &surface.variation,
                 },
             ],
+            &[ByteProperty {
+                name: "completed",
+                values: &flags,
+            }],
         )?;
+        std::io::Write::flush(&mut out).map_err(io)?;
         let sidecar = path.with_extension("keypoints.json");
         let json = serde_json::json!({
             "keypoints": keypoints,
@@ -161,7 +197,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             .iter()
             .map(|l| (l.from.clone(), l.to.clone()))
             .collect();
-        let view = render_heatmap(
+        let view = render_heatmap_with_origin(
             &HeatmapScene {
                 points: &surface.points,
                 normals: Some(&surface.normals),
@@ -169,6 +205,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 keypoints,
                 links: &links,
             },
+            Some(&surface.origin),
             &ViewConfig::facing_best(&surface.points, &scores),
         )?;
         view.save_png(path)?;

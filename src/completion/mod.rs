@@ -33,14 +33,16 @@
 
 mod assemble;
 pub mod metrics;
+mod space;
 mod mirror;
 mod revolution;
 mod support;
 
 pub use revolution::UPRIGHT_SNAP_RAD;
+pub use space::unknown_fraction;
 
 use crate::fusion::Extraction;
-use crate::geometry::{Plane, Point3, Surface, TriMesh};
+use crate::geometry::{Plane, Point3, Surface, TriMesh, Vector3};
 use crate::keypoints::{ClassDef, Keypoints3d, SymmetryKind};
 use assemble::Assembler;
 
@@ -144,6 +146,20 @@ pub struct AppliedPrior {
     pub triangles_added: usize,
     /// How its plane or axis was found, or why it added nothing.
     pub note: String,
+    /// For a revolution: the axis and radius it used.
+    pub axis: Option<RevolutionAxis>,
+}
+
+/// The axis a surface of revolution was completed about.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RevolutionAxis {
+    /// A point on the axis (world frame).
+    pub point: Point3,
+    /// Unit direction, from the link's `from` toward its `to` keypoint.
+    pub direction: Vector3,
+    /// Radius of the circle fit of the observed surface around it, metres (`None`: no
+    /// usable fit, the axis runs through the keypoints).
+    pub fitted_radius_m: Option<f64>,
 }
 
 /// The predicted, unseen surface.
@@ -187,7 +203,7 @@ pub fn complete(
     let mut applied = Vec::new();
     for symmetry in &class.completion.symmetries {
         let link_name = format!("{} -> {}", symmetry.from, symmetry.to);
-        let report = match symmetry.kind {
+        let (added, note, axis) = match symmetry.kind {
             SymmetryKind::Revolution => revolution::revolve(
                 &mut assembler,
                 observed,
@@ -196,14 +212,17 @@ pub fn complete(
                 support,
                 config,
             ),
-            SymmetryKind::Mirror => mirror::reflect(
-                &mut assembler,
-                observed,
-                &extraction.surface.points,
-                keypoints,
-                class,
-                symmetry,
-            ),
+            SymmetryKind::Mirror => {
+                let (added, note) = mirror::reflect(
+                    &mut assembler,
+                    observed,
+                    &extraction.surface.points,
+                    keypoints,
+                    class,
+                    symmetry,
+                );
+                (added, note, None)
+            }
         };
         applied.push(AppliedPrior {
             kind: match symmetry.kind {
@@ -211,8 +230,9 @@ pub fn complete(
                 SymmetryKind::Mirror => "mirror",
             },
             link: link_name,
-            triangles_added: report.0,
-            note: report.1,
+            triangles_added: added,
+            note,
+            axis,
         });
     }
     if let Some(plane) = support {
@@ -222,6 +242,7 @@ pub fn complete(
             link: String::new(),
             triangles_added: added,
             note,
+            axis: None,
         });
     }
     let mesh = assembler.into_mesh();

@@ -3,7 +3,7 @@
 //! observed surface that lies on the profile.
 
 use super::assemble::Assembler;
-use super::CompletionConfig;
+use super::{CompletionConfig, RevolutionAxis};
 use crate::geometry::{Plane, Point3, TriMesh, UnitVector3, Vector3};
 use crate::keypoints::{Keypoints3d, Symmetry};
 use nalgebra::{Matrix3, Rotation3, Vector3 as V3};
@@ -74,7 +74,8 @@ fn perpendicular_basis(d: &Vector3) -> (Vector3, Vector3) {
     (e1, e2)
 }
 
-/// Adds the rotated copies of the body's observed surface; returns (triangles added, note).
+/// Adds the rotated copies of the body's observed surface; returns (triangles added, note,
+/// the axis used).
 pub(super) fn revolve(
     assembler: &mut Assembler,
     observed: &TriMesh,
@@ -82,15 +83,20 @@ pub(super) fn revolve(
     symmetry: &Symmetry,
     support: Option<&Plane>,
     config: &CompletionConfig,
-) -> (usize, String) {
+) -> (usize, String, Option<RevolutionAxis>) {
     let (Some(a), Some(b)) = (keypoints.get(&symmetry.from), keypoints.get(&symmetry.to)) else {
-        return (0, "a keypoint of the axis is missing: nothing revolved".into());
+        return (
+            0,
+            "a keypoint of the axis is missing: nothing revolved".into(),
+            None,
+        );
     };
     let length = (b - a).norm();
     if !(length.is_finite() && length > 1e-3) {
         return (
             0,
             format!("the axis keypoints are {length:.4} m apart: no axis"),
+            None,
         );
     }
     let mut d = (b - a) / length;
@@ -119,8 +125,10 @@ pub(super) fn revolve(
         })
         .collect();
     let floor = 2.0 * assembler.edge_m;
+    let mut fitted_radius_m = None;
     let centre = match robust_circle(&xy, floor) {
         Some(((cx, cy), r, n)) if (cx.hypot(cy)) <= length => {
+            fitted_radius_m = Some(r);
             notes.push(format!(
                 "re-centred by a circle fit: radius {:.1} mm over {n} points, {:.1} mm from the keypoint line",
                 r * 1e3,
@@ -193,7 +201,12 @@ pub(super) fn revolve(
         body.len(),
         observed.triangles.len()
     ));
-    (added, notes.join("; "))
+    let used = RevolutionAxis {
+        point: centre,
+        direction: d,
+        fitted_radius_m,
+    };
+    (added, notes.join("; "), Some(used))
 }
 
 #[cfg(test)]

@@ -140,8 +140,23 @@ pub fn write_mesh(
     write_file(path, header.as_bytes(), &body)
 }
 
+/// A named per-point 8-bit property (a flag, a label id), one value per point.
+#[derive(Debug, Clone, Copy)]
+pub struct ByteProperty<'a> {
+    /// Property name in the PLY header, `[A-Za-z0-9_]+`.
+    pub name: &'a str,
+    /// One value per point.
+    pub values: &'a [u8],
+}
+
+/// The `completed` vertex property of a surface: 1 where a point was completed, 0 where
+/// it was observed (`PointOrigin::as_flag`).
+pub fn origin_flags(origin: &[crate::geometry::PointOrigin]) -> Vec<u8> {
+    origin.iter().map(|o| o.as_flag()).collect()
+}
+
 /// Writes a point cloud with optional normals, 8-bit RGB colours and named float
-/// properties. Every array must have one entry per point.
+/// properties to a file. Every array must have one entry per point.
 pub fn write_points(
     path: &Path,
     points: &[Point3],
@@ -149,9 +164,30 @@ pub fn write_points(
     colors: Option<&[[u8; 3]]>,
     properties: &[PointProperty],
 ) -> Result<(), PlyError> {
+    let io = |source| PlyError::Io {
+        path: path.to_path_buf(),
+        source,
+    };
+    let mut out = BufWriter::new(File::create(path).map_err(io)?);
+    write_points_to(&mut out, path, points, normals, colors, properties, &[])?;
+    out.flush().map_err(io)
+}
+
+/// [`write_points`] to any writer, with 8-bit properties after the float ones; `label`
+/// names the destination in errors.
+#[allow(clippy::too_many_arguments)]
+pub fn write_points_to<W: Write>(
+    out: &mut W,
+    label: &Path,
+    points: &[Point3],
+    normals: Option<&[Vector3]>,
+    colors: Option<&[[u8; 3]]>,
+    properties: &[PointProperty],
+    byte_properties: &[ByteProperty],
+) -> Result<(), PlyError> {
     let n = points.len();
     let bad = |why: String| PlyError::BadInput {
-        path: path.to_path_buf(),
+        path: label.to_path_buf(),
         why,
     };
     if let Some(normals) = normals {
@@ -165,23 +201,24 @@ pub fn write_points(
         }
     }
     let reserved = ["x", "y", "z", "nx", "ny", "nz", "red", "green", "blue"];
-    for (k, p) in properties.iter().enumerate() {
-        if p.values.len() != n {
+    let names: Vec<(&str, usize)> = properties
+        .iter()
+        .map(|p| (p.name, p.values.len()))
+        .chain(byte_properties.iter().map(|p| (p.name, p.values.len())))
+        .collect();
+    for (k, &(name, len)) in names.iter().enumerate() {
+        if len != n {
             return Err(bad(format!(
-                "property {:?} has {} values for {n} points",
-                p.name,
-                p.values.len()
+                "property {name:?} has {len} values for {n} points"
             )));
         }
-        let valid_name = !p.name.is_empty()
-            && p.name
-                .chars()
-                .all(|c| c.is_ascii_alphanumeric() || c == '_');
-        if !valid_name || reserved.contains(&p.name) {
-            return Err(bad(format!("property name {:?} is not allowed", p.name)));
+        let valid_name =
+            !name.is_empty() && name.chars().all(|c| c.is_ascii_alphanumeric() || c == '_');
+        if !valid_name || reserved.contains(&name) {
+            return Err(bad(format!("property name {name:?} is not allowed")));
         }
-        if properties[..k].iter().any(|q| q.name == p.name) {
-            return Err(bad(format!("property {:?} given twice", p.name)));
+        if names[..k].iter().any(|q| q.0 == name) {
+            return Err(bad(format!("property {name:?} given twice")));
         }
     }
     let mut header = format!(
@@ -197,9 +234,13 @@ pub fn write_points(
     for p in properties {
         header.push_str(&format!("property float {}\n", p.name));
     }
+    for p in byte_properties {
+        header.push_str(&format!("property uchar {}\n", p.name));
+    }
     header.push_str("end_header\n");
 
-    let mut body = Vec::with_capacity(n * (12 + 12 + 3 + 4 * properties.len()));
+    let mut body =
+        Vec::with_capacity(n * (12 + 12 + 3 + 4 * properties.len() + byte_properties.len()));
     for i in 0..n {
         for c in points[i].coords.iter() {
             body.extend_from_slice(&(*c as f32).to_le_bytes());
@@ -215,8 +256,16 @@ pub fn write_points(
         for p in properties {
             body.extend_from_slice(&(p.values[i] as f32).to_le_bytes());
         }
+        for p in byte_properties {
+            body.push(p.values[i]);
+        }
     }
-    write_file(path, header.as_bytes(), &body)
+    let io = |source| PlyError::Io {
+        path: label.to_path_buf(),
+        source,
+    };
+    out.write_all(header.as_bytes()).map_err(io)?;
+    out.write_all(&body).map_err(io)
 }
 
 /// Reads a mesh and, if its faces carry a `part` property, the label of each triangle.
@@ -404,6 +453,46 @@ mod tests {
         assert_eq!(props["nx"], vec![0.0, 1.0]);
         assert_eq!(props["red"], vec![255.0, 1.0]);
         assert!((props["uncertainty"][1] - 0.004).abs() < 1e-9);
+    }
+
+    #[test]
+    fn a_writer_gets_the_completed_flag_as_a_byte_property() {
+        use crate::geometry::PointOrigin;
+        let points = [Point3::new(0.0, 0.0, 0.0), Point3::new(0.1, 0.0, 0.0)];
+        let flags = origin_flags(&[PointOrigin::Observed, PointOrigin::Completed]);
+        let mut bytes = Vec::new();
+        write_points_to(
+            &mut bytes,
+            Path::new("<memory>"),
+            &points,
+            None,
+            None,
+            &[],
+            &[ByteProperty {
+                name: "completed",
+                values: &flags,
+            }],
+        )
+        .unwrap();
+        assert!(String::from_utf8_lossy(&bytes).contains("property uchar completed\n"));
+        let dir = tempfile::tempdir().unwrap();
+        let path = dir.path().join("flags.ply");
+        std::fs::write(&path, &bytes).unwrap();
+        let props = read_vertex_properties(&path).unwrap();
+        assert_eq!(props["completed"], vec![0.0, 1.0]);
+        let short = write_points_to(
+            &mut Vec::new(),
+            Path::new("<memory>"),
+            &points,
+            None,
+            None,
+            &[],
+            &[ByteProperty {
+                name: "completed",
+                values: &flags[..1],
+            }],
+        );
+        assert!(matches!(short, Err(PlyError::BadInput { .. })));
     }
 
     #[test]

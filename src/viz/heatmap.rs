@@ -9,7 +9,7 @@
 
 use crate::camera::Intrinsics;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Isometry3, Point3, UnitQuaternion, Vector3};
+use crate::geometry::{Isometry3, Point3, PointOrigin, UnitQuaternion, Vector3};
 use image::{Rgb, RgbImage};
 use nalgebra::{Matrix3, Rotation3, Translation3};
 use std::collections::BTreeMap;
@@ -142,7 +142,31 @@ pub fn render_heatmap(
     scene: &HeatmapScene<'_>,
     config: &ViewConfig,
 ) -> Result<HeatmapView, HeatmapError> {
+    render_heatmap_with_origin(scene, None, config)
+}
+
+/// How far a completed point's colour is blended toward white: paler than observed
+/// surface of the same score, but its hue (the score) still readable.
+const COMPLETED_PALENESS: f64 = 0.6;
+
+/// [`render_heatmap`], drawing the points whose `origin` is `Completed` paler (their colour
+/// blended toward white), so a person sees which surface no camera saw. `origin`, when
+/// given, has one entry per point.
+pub fn render_heatmap_with_origin(
+    scene: &HeatmapScene<'_>,
+    origin: Option<&[PointOrigin]>,
+    config: &ViewConfig,
+) -> Result<HeatmapView, HeatmapError> {
     let n = scene.points.len();
+    if let Some(origin) = origin {
+        if origin.len() != n {
+            return Err(HeatmapError::LengthMismatch {
+                points: n,
+                scores: scene.scores.len(),
+                normals: format!(" and {} origin flags", origin.len()),
+            });
+        }
+    }
     if n == 0 {
         return Err(HeatmapError::Empty);
     }
@@ -184,6 +208,11 @@ pub fn render_heatmap(
             let to_eye = (eye - p.coords).normalize();
             let shade = 0.55 + 0.45 * normals[i].dot(&to_eye).abs().min(1.0);
             colour = colour.map(|c| (c as f64 * shade).round() as u8);
+        }
+        if origin.is_some_and(|o| o[i] == PointOrigin::Completed) {
+            colour = colour.map(|c| {
+                (c as f64 + (255.0 - c as f64) * COMPLETED_PALENESS).round() as u8
+            });
         }
         view.draw_point(p, radius_px, colour, true);
     }

@@ -1,0 +1,329 @@
+//! One real view: PCL's stereo frame of a mug on a table, with this project's own mask and
+//! keypoints (`tests/fixtures/pcl_mug`, see its README for how they were made). Perception
+//! lifts the keypoints with the depth under them and completes the mug, whose far side no
+//! camera saw; the planner then closes on the handle for pouring and on the body for a
+//! handover. Reads depth and colour from `../shared/data` and skips where it is absent.
+
+use keygrasp::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
+use keygrasp::completion::RevolutionAxis;
+use keygrasp::fusion::{ExtractConfig, FusionConfig};
+use keygrasp::geometry::{Isometry3, Plane, Point3, PointOrigin, Vector3};
+use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
+use keygrasp::keypoints::ClassDef;
+use keygrasp::pipeline::perceive::{perceive_frames_with, PerceiveOptions, Perception};
+use keygrasp::pipeline::plan::plan;
+use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::store::ModelStore;
+use keygrasp::task_model::ModelRegistry;
+use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion};
+use std::path::{Path, PathBuf};
+use std::sync::Arc;
+
+const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/rgbd/pcl_table_scene_mug");
+const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/pcl_mug/fixture.json");
+const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
+
+#[derive(serde::Deserialize)]
+struct Fixture {
+    object_class: String,
+    mug_polygon_px: Vec<[f64; 2]>,
+    table_region_px: Vec<[f64; 2]>,
+    mask_min_height_m: f64,
+    mask_max_height_m: f64,
+    keypoints_2d: Vec<Keypoint2d>,
+}
+
+#[derive(serde::Deserialize)]
+struct Camera {
+    width: u32,
+    height: u32,
+    #[serde(rename = "K")]
+    k: [[f64; 3]; 3],
+}
+
+fn inside(polygon: &[[f64; 2]], x: f64, y: f64) -> bool {
+    let mut inside = false;
+    let n = polygon.len();
+    for i in 0..n {
+        let (a, b) = (polygon[i], polygon[(i + n - 1) % n]);
+        if (a[1] > y) != (b[1] > y) && x < (b[0] - a[0]) * (y - a[1]) / (b[1] - a[1]) + a[0] {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+/// Total least squares plane (centroid, unit normal) through `points`, refitted twice
+/// without points farther than 3× the median residual.
+fn fit_plane(points: &[Point3]) -> (Point3, Vector3) {
+    let mut kept: Vec<Point3> = points.to_vec();
+    let mut result = (Point3::origin(), Vector3::z());
+    for _ in 0..3 {
+        let centroid = kept.iter().fold(Vector3::zeros(), |s, p| s + p.coords) / kept.len() as f64;
+        let mut cov = Matrix3::zeros();
+        for p in &kept {
+            let d = p.coords - centroid;
+            cov += d * d.transpose();
+        }
+        let eigen = SymmetricEigen::new(cov);
+        let i = eigen.eigenvalues.imin();
+        let normal = eigen.eigenvectors.column(i).into_owned().normalize();
+        result = (Point3::from(centroid), normal);
+        let mut residuals: Vec<f64> = points.iter().map(|p| (p.coords - centroid).dot(&normal).abs()).collect();
+        residuals.sort_by(f64::total_cmp);
+        let limit = 3.0 * residuals[residuals.len() / 2];
+        kept = points
+            .iter()
+            .copied()
+            .filter(|p| (p.coords - centroid).dot(&normal).abs() <= limit)
+            .collect();
+    }
+    result
+}
+
+/// The PCL frame with our mask and keypoints in a world frame whose table is z = 0, or
+/// `None` where the shared data is absent.
+fn pcl_mug_frame() -> Option<(Frame, String)> {
+    let dir = PathBuf::from(DATA);
+    if !dir.join("depth.png").exists() {
+        eprintln!("skipping: {} not found", dir.display());
+        return None;
+    }
+    let fixture: Fixture = serde_json::from_str(&std::fs::read_to_string(FIXTURE).unwrap()).unwrap();
+    let camera: Camera = serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
+    let intrinsics = Intrinsics {
+        width: camera.width,
+        height: camera.height,
+        fx: camera.k[0][0],
+        fy: camera.k[1][1],
+        cx: camera.k[0][2],
+        cy: camera.k[1][2],
+    };
+    let raw = image::open(dir.join("depth.png")).unwrap().to_luma16();
+    let depth = DepthImage::from_u16(camera.width, camera.height, raw.as_raw(), 0.001).unwrap();
+    let rgb = image::open(dir.join("color.png")).unwrap().to_rgb8();
+    let color = ColorImage::new(camera.width, camera.height, rgb.into_raw()).unwrap();
+    let point_at = |x: u32, y: u32| {
+        depth
+            .get_m(x, y)
+            .map(|d| intrinsics.backproject(x as f64, y as f64, d as f64))
+    };
+    let mut table_points = Vec::new();
+    for y in 0..camera.height {
+        for x in 0..camera.width {
+            let (fx, fy) = (x as f64, y as f64);
+            if inside(&fixture.table_region_px, fx, fy) && !inside(&fixture.mug_polygon_px, fx, fy) {
+                table_points.extend(point_at(x, y));
+            }
+        }
+    }
+    let (on_table, mut normal) = fit_plane(&table_points);
+    if normal.dot(&on_table.coords) > 0.0 {
+        normal = -normal; // toward the camera, which sits at the camera frame's origin
+    }
+    let height = |p: &Point3| (p - on_table).dot(&normal);
+    let mut object = vec![false; (camera.width * camera.height) as usize];
+    let mut mug_sum = Vector3::zeros();
+    let mut mug_count = 0usize;
+    for y in 0..camera.height {
+        for x in 0..camera.width {
+            if !inside(&fixture.mug_polygon_px, x as f64, y as f64) {
+                continue;
+            }
+            if let Some(p) = point_at(x, y) {
+                let h = height(&p);
+                if h >= fixture.mask_min_height_m && h <= fixture.mask_max_height_m {
+                    object[(y * camera.width + x) as usize] = true;
+                    mug_sum += p.coords;
+                    mug_count += 1;
+                }
+            }
+        }
+    }
+    let mask = Mask::new(camera.width, camera.height, object).unwrap();
+    let mug_centre = Point3::from(mug_sum / mug_count as f64);
+    let origin = mug_centre - normal * height(&mug_centre);
+    let x_axis = (Vector3::x() - normal * Vector3::x().dot(&normal)).normalize();
+    let y_axis = normal.cross(&x_axis);
+    let camera_from_world_rotation =
+        Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x_axis, y_axis, normal]));
+    let camera_from_world = Isometry3::from_parts(
+        Translation3::from(origin.coords),
+        UnitQuaternion::from_rotation_matrix(&camera_from_world_rotation),
+    );
+    let frame = Frame {
+        intrinsics,
+        depth,
+        mask: Some(mask),
+        color: Some(color),
+        world_from_camera: camera_from_world.inverse(),
+        keypoints_2d: fixture.keypoints_2d,
+    };
+    frame.validate().unwrap();
+    Some((frame, fixture.object_class))
+}
+
+fn class(name: &str) -> ClassDef {
+    ModelStore::open(Path::new(MODELS)).unwrap().classes().unwrap()[name].clone()
+}
+
+fn perceive(frame: &Frame, class: &ClassDef) -> Perception {
+    perceive_frames_with(
+        std::slice::from_ref(frame),
+        &FusionConfig::default(),
+        class,
+        &Default::default(),
+        &ExtractConfig::default(),
+        &PerceiveOptions::default(),
+    )
+    .unwrap()
+}
+
+fn radius(axis: &RevolutionAxis, p: &Point3) -> f64 {
+    let v = p - axis.point;
+    (v - axis.direction * v.dot(&axis.direction)).norm()
+}
+
+fn median(mut v: Vec<f64>) -> f64 {
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
+
+#[test]
+fn one_real_view_gives_a_mug_whose_far_side_exists() {
+    let Some((frame, class_name)) = pcl_mug_frame() else {
+        return;
+    };
+    let class = class(&class_name);
+    let perception = perceive(&frame, &class);
+    assert!(perception.keypoints.missing.is_empty(), "{:?}", perception.keypoints);
+    let completion = perception.completion.as_ref().unwrap();
+    let axis = completion
+        .applied
+        .iter()
+        .find_map(|a| a.axis)
+        .expect("the cup's body is revolved");
+    let fitted = axis.fitted_radius_m.expect("the circle fit is usable");
+    let surface = &perception.extraction.surface;
+    let camera = Point3::from(frame.world_from_camera.translation.vector);
+    let toward = camera - axis.point;
+    let toward = (toward - axis.direction * toward.dot(&axis.direction)).normalize();
+    let side = |p: &Point3| (p - axis.point).dot(&toward);
+    let body = |p: &Point3| radius(&axis, p) < 1.3 * fitted && p.z > 0.01;
+    let observed: Vec<f64> = surface
+        .points
+        .iter()
+        .zip(&surface.origin)
+        .filter(|(p, o)| **o == PointOrigin::Observed && body(p) && side(p) > 0.5 * fitted)
+        .map(|(p, _)| radius(&axis, p))
+        .collect();
+    let far: Vec<f64> = surface
+        .points
+        .iter()
+        .zip(&surface.origin)
+        .filter(|(p, o)| **o == PointOrigin::Completed && body(p) && side(p) < -0.5 * fitted)
+        .map(|(p, _)| radius(&axis, p))
+        .collect();
+    let observed_far = surface
+        .points
+        .iter()
+        .zip(&surface.origin)
+        .filter(|(p, o)| **o == PointOrigin::Observed && body(p) && side(p) < -0.5 * fitted)
+        .count();
+    let (r_near, r_far) = (median(observed.clone()), median(far.clone()));
+    println!(
+        "observed {} completed {} | fitted radius {:.1} mm, visible front {:.1} mm over {} points, completed back {:.1} mm over {} points (observed back points: {observed_far})",
+        surface.len() - surface.completed_count(),
+        surface.completed_count(),
+        fitted * 1e3,
+        r_near * 1e3,
+        observed.len(),
+        r_far * 1e3,
+        far.len()
+    );
+    for a in &completion.applied {
+        println!("  {} {}: +{} triangles; {}", a.kind, a.link, a.triangles_added, a.note);
+    }
+    assert!(far.len() > 300, "the far side has {} completed points", far.len());
+    assert!(far.len() > 3 * observed_far, "the far side was mostly not seen");
+    assert!((r_far - r_near).abs() < 0.004, "radius back {r_far} vs front {r_near}");
+    assert!((0.03..0.06).contains(&fitted), "fitted radius {fitted} m is not a mug's");
+}
+
+/// Plans `task` on the completed single-view mug; returns the report and the body's axis.
+fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, RevolutionAxis)> {
+    let (frame, class_name) = pcl_mug_frame()?;
+    let class = class(&class_name);
+    let perception = perceive(&frame, &class);
+    let axis = perception
+        .completion
+        .as_ref()
+        .and_then(|c| c.applied.iter().find_map(|a| a.axis))
+        .expect("the cup's body is revolved");
+    let models = Path::new(MODELS);
+    let store = ModelStore::open(models).unwrap();
+    let gripper = Gripper::load(&models.join("grippers/panda_hand.json")).unwrap();
+    let robot = Robot::from_urdf(&models.join("robots/panda.urdf")).unwrap();
+    let table = Plane::table_z0();
+    let reach = Reachability::new(
+        Arc::new(robot),
+        default_world_from_base(),
+        gripper.flange_from_tcp().unwrap(),
+    )
+    .with_table(Some(table));
+    let mesh = perception.mesh_with_completion();
+    let scene = PlanningScene::new(&perception.extraction.surface, &mesh, &table).unwrap();
+    let registry = ModelRegistry::load(&store).unwrap();
+    let model = registry.resolve(&class.name, task).unwrap();
+    let report = plan(
+        &perception.extraction,
+        &perception.keypoints,
+        Some(&model),
+        &scene,
+        &gripper,
+        &reach,
+        &PlannerConfig::default(),
+    )
+    .unwrap();
+    let best = report.output.grasps.first();
+    println!(
+        "{task}: {} grasps, dropped {:?}; best contacts at radii {:?} mm (fitted body radius {:.1} mm), p3 {:?}",
+        report.output.grasps.len(),
+        report.output.dropped,
+        best.map(|g| g.contacts.iter().map(|c| (radius(&axis, &c.point) * 1e3).round()).collect::<Vec<_>>()),
+        axis.fitted_radius_m.unwrap_or(f64::NAN) * 1e3,
+        best.map(|g| g.score.p3),
+    );
+    Some((report, axis))
+}
+
+/// Outside the body's radius by more than this, a contact is on the handle, metres.
+const OFF_BODY_M: f64 = 0.01;
+
+#[test]
+fn pouring_from_one_real_view_grasps_the_handle() {
+    let Some((report, axis)) = plan_on_the_mug("pour") else {
+        return;
+    };
+    let body = axis.fitted_radius_m.unwrap();
+    let best = report.output.grasps.first().expect("a pour grasp");
+    assert!(
+        best.contacts.iter().any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
+        "no contact on the handle: {:?}",
+        best.contacts
+    );
+}
+
+#[test]
+fn a_handover_from_one_real_view_grasps_the_body() {
+    let Some((report, axis)) = plan_on_the_mug("handover") else {
+        return;
+    };
+    let body = axis.fitted_radius_m.unwrap();
+    let best = report.output.grasps.first().expect("a handover grasp");
+    assert!(
+        best.contacts.iter().all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
+        "a contact is off the body: {:?}",
+        best.contacts
+    );
+}
