@@ -5,14 +5,17 @@
 //! 640×360 views and scored by the shipped cup/handover model (what a session plans on).
 //! The fused cup is timed twice: with the surface indexed in every call (`plan`, a first
 //! plan), and on a `PlanningScene` indexed once (`plan_in_scene`, what a session's later
-//! plans and the evaluation's other models pay).
+//! plans and the evaluation's other models pay). The volume columns of P4's mass estimate,
+//! part of the indexing, are timed on their own.
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use keygrasp::eval::protocol::eval_render_config;
 use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig};
 use keygrasp::geometry::{Plane, Surface, TriMesh};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
-use keygrasp::grasp::{plan, plan_in_scene, Gripper, PlannerConfig, PlanningScene};
+use keygrasp::grasp::{
+    plan, plan_in_scene, volume_samples, ClosingMesh, Gripper, PlannerConfig, PlanningScene,
+};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::sim::{render_scene, SceneSpec};
 use keygrasp::store::ModelStore;
@@ -82,6 +85,12 @@ fn bench_plan(c: &mut Criterion) {
         c.bench_function("plan_fused_cup_handover", |b| {
             b.iter(|| run(&surface, &mesh, &scores))
         });
+        // P4's share of the indexing: the completed shape's volume columns.
+        if let Ok(closing) = ClosingMesh::new(&mesh, &table) {
+            c.bench_function("volume_samples_fused_cup", |b| {
+                b.iter(|| volume_samples(&closing, &table).len())
+            });
+        }
         // What a session's second plan costs: the scene is cached with its perception.
         if let Ok(scene) = PlanningScene::new(&surface, &mesh, &table) {
             let planned = plan_in_scene(&scene, &surface, Some(&scores), &gripper, &reach, &config);

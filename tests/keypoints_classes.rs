@@ -15,6 +15,7 @@ fn tool(name: &str, tip: &str) -> ClassDef {
         ],
         tasks: vec!["handover".into(), "tool_use".into()],
         borrow: BTreeMap::new(),
+        densities: None,
     }
 }
 

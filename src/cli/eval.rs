@@ -90,6 +90,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 trial_spec(class, i, args.seed, 1.0),
                 vec![
                     ModelKind::Baseline,
+                    ModelKind::BaselineP4,
                     ModelKind::Task("handover".into()),
                     ModelKind::Task(tool.into()),
                 ],
@@ -103,6 +104,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             trial_spec("hammer", i, args.seed, 1.0),
             vec![
                 ModelKind::Baseline,
+                ModelKind::BaselineP4,
                 ModelKind::Task("handover".into()),
                 ModelKind::Task("tool_use".into()),
             ],

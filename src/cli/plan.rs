@@ -107,7 +107,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..PlannerConfig::default()
     };
     let indexing = std::time::Instant::now();
-    let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+    let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+    scene.set_class_densities(class, &keypoints.keypoints);
     let setup_ms = indexing.elapsed().as_secs_f64() * 1e3;
     let mut report = plan(
         &extraction,
@@ -150,15 +151,32 @@ fn print_summary(report: &PlanReport, class: &str, task: &str) {
     for (rank, g) in report.output.grasps.iter().enumerate() {
         let t = g.world_from_tcp.translation.vector;
         println!(
-            "  #{rank}: total {:.3} (p1 {:.3}, p2 {:.3}, p3 {:.3})  tcp [{:.3}, {:.3}, {:.3}] m  width {:.1} mm",
+            "  #{rank}: total {:.3} (p1 {:.3}, p2 {:.3}, p3 {:.3}, p4 {:.3})  tcp [{:.3}, {:.3}, {:.3}] m  width {:.1} mm",
             g.score.total,
             g.score.p1,
             g.score.p2,
             g.score.p3,
+            g.score.p4,
             t.x,
             t.y,
             t.z,
             g.width_m * 1e3
+        );
+    }
+    if let Some(r) = &report.output.refusal {
+        println!("  REFUSED ({}): {}", r.reason.key(), r.message);
+    }
+    if let Some(g) = &report.output.not_task_suitable {
+        println!(
+            "  best grasp found, NOT task-suitable: total {:.3} (p1 {:.3}, p2 {:.3}, p3 {:.3}, p4 {:.3})",
+            g.score.total, g.score.p1, g.score.p2, g.score.p3, g.score.p4
+        );
+    }
+    if let Some(m) = &report.output.mass {
+        let c = m.centre_of_mass;
+        println!(
+            "  mass estimate: {:.3} kg ({:?} densities), centre of mass [{:.3}, {:.3}, {:.3}] m",
+            m.mass_kg, m.source, c.x, c.y, c.z
         );
     }
     println!("  dropped: {:?}", report.output.dropped);

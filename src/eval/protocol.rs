@@ -43,6 +43,8 @@ pub fn tool_task(class: &str) -> &'static str {
 pub enum ModelKind {
     /// P1 and P2 only, uniform sampling.
     Baseline,
+    /// The baseline with P4 (mass-aware holding) weighed in and enforced.
+    BaselineP4,
     /// The (possibly borrowed) task model of this task.
     Task(String),
 }
@@ -52,6 +54,7 @@ impl ModelKind {
     pub fn label(&self) -> String {
         match self {
             ModelKind::Baseline => "baseline".into(),
+            ModelKind::BaselineP4 => "baseline_p4".into(),
             ModelKind::Task(t) => t.clone(),
         }
     }
@@ -214,11 +217,14 @@ impl Bench<'_> {
         let judge = Judge::new(object, &table, self.gripper, self.judge.clone())?;
         // Indexed once for every model planned on this capture.
         let extraction = &perceived.perception.extraction;
-        let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table);
+        let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table);
+        if let (Ok(scene), Ok(class)) = (scene.as_mut(), self.registry.class(&spec.class)) {
+            scene.set_class_densities(class, &perceived.perception.keypoints.keypoints);
+        }
         let mut results = Vec::new();
         for kind in models {
             let resolved = match kind {
-                ModelKind::Baseline => None,
+                ModelKind::Baseline | ModelKind::BaselineP4 => None,
                 ModelKind::Task(task) => Some(
                     self.registry
                         .resolve(&spec.class, task)
@@ -228,6 +234,7 @@ impl Bench<'_> {
             let scorer = resolved.as_ref().map(Scorer);
             let config = PlannerConfig {
                 baseline: resolved.is_none(),
+                baseline_with_p4: matches!(kind, ModelKind::BaselineP4),
                 seed: spec.seed,
                 ..self.planner.clone()
             };
@@ -259,8 +266,12 @@ impl Bench<'_> {
                 }
                 Ok(r) => match r.output.grasps.first() {
                     None => {
-                        trial.planning_failure =
-                            Some(format!("no grasp (dropped: {:?})", r.output.dropped));
+                        trial.planning_failure = Some(match &r.output.refusal {
+                            Some(refusal) => {
+                                format!("refused ({}): {}", refusal.reason.key(), refusal.message)
+                            }
+                            None => format!("no grasp (dropped: {:?})", r.output.dropped),
+                        });
                         None
                     }
                     Some(g) => Some(g.clone()),

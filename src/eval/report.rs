@@ -161,6 +161,24 @@ impl Report {
             }
             let _ = writeln!(md, "{row}|");
         }
+        let _ = writeln!(
+            md,
+            "\nBaseline + P4 (the paper's baseline with our mass-aware P4, not in the paper), %:\n"
+        );
+        let _ = writeln!(md, "| Class | Base+P4 stab | Base+P4 HO | Base+P4 TU |");
+        let _ = writeln!(md, "|---|---|---|---|");
+        for (class, models) in &self.table {
+            if let Some(s) = models.get("baseline_p4") {
+                let tool = tool_task(class);
+                let _ = writeln!(
+                    md,
+                    "| {class} | {:.1} | {:.1} | {:.1} |",
+                    s.stability_pct(),
+                    s.suit_pct("handover"),
+                    s.suit_pct(tool)
+                );
+            }
+        }
         let _ = writeln!(md, "\nFailures (judge outcome → trials):\n");
         for (class, models) in &self.table {
             for (model, s) in models {

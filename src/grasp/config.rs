@@ -13,8 +13,23 @@ pub struct PlannerConfig {
     pub rotations_deg: Vec<f64>,
     /// Weights (w1, w2, w3) of P1, P2, P3 in eq. 2; must sum to 1.
     pub weights: [f64; 3],
-    /// θ of eq. 3: the friction cone's full aperture, radians (0.54).
-    pub friction_cone_rad: f64,
+    /// Weight w4 of P4 (the pads hold the weight, `mass`) in [0, 1): the total is
+    /// `(1 − w4)(w1·P1 + w2·P2 + w3·P3) + w4·P4`, so the paper's three weights keep their
+    /// ratios. Ignored by the paper's baseline unless `baseline_with_p4`.
+    pub p4_weight: f64,
+    /// Total acceleration P4's load must be held against, in g (1.5: gravity and a brisk
+    /// lift, as the evaluation's judge).
+    pub p4_load_factor_g: f64,
+    /// The paper's baseline plus P4 (weight `p4_weight`, and grasps whose pads cannot hold
+    /// the weight dropped): the evaluation's "baseline + P4" column.
+    pub baseline_with_p4: bool,
+    /// Least P3 of a task grasp; a task-guided plan whose grasps all score below it is a
+    /// refusal (the best of them offered apart, marked not task-suitable).
+    pub p3_floor: f64,
+    /// θ of eq. 3, the friction cone's full aperture, radians; `None` (the default) takes it
+    /// from the gripper file's pad friction, θ = 2·atan(μ). The paper's 0.54 rad is
+    /// μ = tan(0.27) ≈ 0.28, a far more slippery pad than rubber's 0.5 (θ = 0.93 rad).
+    pub friction_cone_rad: Option<f64>,
     /// c_max of eq. 4, metres (0.005).
     pub c_max_m: f64,
     /// The paper's baseline: uniform sampling, P1 and P2 only.
@@ -49,7 +64,11 @@ impl Default for PlannerConfig {
             samples: 45,
             rotations_deg: vec![0.0, 20.0, -20.0],
             weights: DEFAULT_WEIGHTS,
-            friction_cone_rad: 0.54,
+            p4_weight: DEFAULT_P4_WEIGHT,
+            p4_load_factor_g: 1.5,
+            baseline_with_p4: false,
+            p3_floor: 0.2,
+            friction_cone_rad: None,
             c_max_m: 0.005,
             baseline: false,
             max_grasps: 10,
@@ -72,6 +91,11 @@ impl Default for PlannerConfig {
 /// still rank grasps within the region. See the planner tests on unseen instances.
 pub const DEFAULT_WEIGHTS: [f64; 3] = [0.25, 0.15, 0.6];
 
+/// Default weight of P4. P4 already drops the grasps the pads cannot hold; its weight only
+/// prefers, among those that hold, the ones with more margin, and stays below the task
+/// term's so that it cannot pull a grasp out of the task region.
+pub const DEFAULT_P4_WEIGHT: f64 = 0.2;
+
 impl PlannerConfig {
     /// Checks the settings and returns the effective weights (renormalised for the baseline).
     pub fn effective_weights(&self) -> Result<Weights, GraspError> {
@@ -82,8 +106,20 @@ impl PlannerConfig {
         if self.rotations_deg.is_empty() || self.rotations_deg.iter().any(|r| !r.is_finite()) {
             return bad("rotations_deg must hold at least one finite angle");
         }
-        if !(self.friction_cone_rad > 0.0 && self.friction_cone_rad < std::f64::consts::PI) {
+        if self
+            .friction_cone_rad
+            .is_some_and(|t| !(t > 0.0 && t < std::f64::consts::PI))
+        {
             return bad("friction_cone_rad must be in (0, π)");
+        }
+        if !(self.p4_weight >= 0.0 && self.p4_weight < 1.0) {
+            return bad("p4_weight must be in [0, 1)");
+        }
+        if !(self.p4_load_factor_g.is_finite() && self.p4_load_factor_g > 0.0) {
+            return bad("p4_load_factor_g must be positive");
+        }
+        if !(0.0..=1.0).contains(&self.p3_floor) {
+            return bad("p3_floor must be in [0, 1]");
         }
         if !(self.c_max_m > 0.0 && self.c_max_m.is_finite()) {
             return bad("c_max_m must be positive");
@@ -108,10 +144,23 @@ impl PlannerConfig {
             return bad("depth_step_m must be positive when max_depth_m is");
         }
         let weights = Weights::new(self.weights)?;
-        if self.baseline {
-            weights.baseline()
+        let weights = if self.baseline {
+            weights.baseline()?
         } else {
-            Ok(weights)
-        }
+            weights
+        };
+        Ok(weights.with_p4(if self.p4_active() { self.p4_weight } else { 0.0 }))
+    }
+
+    /// True when P4 weighs in and drops grasps that cannot hold: task-guided plans, and the
+    /// baseline only as "baseline + P4".
+    pub fn p4_active(&self) -> bool {
+        !self.baseline || self.baseline_with_p4
+    }
+
+    /// θ of eq. 3 for `gripper`: the configured one, or 2·atan(μ) of its pads.
+    pub fn cone_rad(&self, gripper: &super::Gripper) -> f64 {
+        self.friction_cone_rad
+            .unwrap_or_else(|| 2.0 * gripper.pad.friction_coefficient.atan())
     }
 }

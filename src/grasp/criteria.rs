@@ -63,9 +63,10 @@ pub fn p3_task(contact_scores: &[f64]) -> f64 {
     product.powf(1.0 / contact_scores.len() as f64)
 }
 
-/// The weights of eq. 2, non-negative and summing to 1.
+/// The weights of eq. 2, non-negative and summing to 1, and P4's weight (see
+/// `PlannerConfig::p4_weight`).
 #[derive(Debug, Clone, Copy, PartialEq)]
-pub struct Weights(pub [f64; 3]);
+pub struct Weights(pub [f64; 3], pub f64);
 
 impl Weights {
     /// Validates raw weights: finite, non-negative, summing to 1 within 1e-6.
@@ -81,7 +82,12 @@ impl Weights {
                 "weights must sum to 1 (eq. 2), got {weights:?} summing to {sum}"
             )));
         }
-        Ok(Weights(weights))
+        Ok(Weights(weights, 0.0))
+    }
+
+    /// The same weights with P4 weighted by `w4` (the other three scaled by 1 − w4).
+    pub fn with_p4(self, w4: f64) -> Self {
+        Weights(self.0, w4)
     }
 
     /// The baseline's weights: P3 dropped, P1 and P2 renormalised to sum to 1.
@@ -93,12 +99,12 @@ impl Weights {
                 "baseline needs a positive weight on P1 or P2".into(),
             ));
         }
-        Ok(Weights([w1 / sum, w2 / sum, 0.0]))
+        Ok(Weights([w1 / sum, w2 / sum, 0.0], self.1))
     }
 
-    /// Eq. 2.
-    pub fn total(&self, p1: f64, p2: f64, p3: f64) -> f64 {
-        self.0[0] * p1 + self.0[1] * p2 + self.0[2] * p3
+    /// Eq. 2, with P4 weighted in: `(1 − w4)(w1·p1 + w2·p2 + w3·p3) + w4·p4`.
+    pub fn total(&self, p1: f64, p2: f64, p3: f64, p4: f64) -> f64 {
+        (1.0 - self.1) * (self.0[0] * p1 + self.0[1] * p2 + self.0[2] * p3) + self.1 * p4
     }
 }
 
@@ -145,9 +151,12 @@ mod tests {
     #[test]
     fn weights_validate_and_renormalise() {
         let w = Weights::new([0.2, 0.2, 0.6]).unwrap();
-        assert!((w.total(1.0, 0.5, 0.25) - (0.2 + 0.1 + 0.15)).abs() < 1e-12);
+        assert!((w.total(1.0, 0.5, 0.25, 0.0) - (0.2 + 0.1 + 0.15)).abs() < 1e-12);
         let b = w.baseline().unwrap();
         assert_eq!(b.0, [0.5, 0.5, 0.0]);
+        // P4 at 0.2 scales the rest by 0.8: 0.8·0.45 + 0.2·0.5.
+        let w4 = w.with_p4(0.2);
+        assert!((w4.total(1.0, 0.5, 0.25, 0.5) - (0.36 + 0.1)).abs() < 1e-12);
         assert!(Weights::new([0.5, 0.5, 0.5])
             .unwrap_err()
             .to_string()

@@ -23,8 +23,12 @@ pub struct PadSpec {
     pub width_m: f64,
     /// Extent along the finger (TCP z), metres; the pad is centred on the TCP's z = 0.
     pub height_m: f64,
-    /// Coulomb friction coefficient of the pad on typical household objects.
+    /// Coulomb friction coefficient of the pad on typical household objects. It also sets
+    /// the planner's friction cone: half-angle atan(μ).
     pub friction_coefficient: f64,
+    /// Radius of the patch a squeezed pad presses on a household object, metres: the
+    /// torsional friction of a soft finger is (2/3)·μ·radius per newton of normal force.
+    pub torsion_radius_m: f64,
 }
 
 /// A parallel-jaw gripper.
@@ -128,6 +132,14 @@ impl Gripper {
         if !(pad.friction_coefficient.is_finite() && pad.friction_coefficient > 0.0) {
             return Err(self.invalid("pad friction_coefficient must be positive".into()));
         }
+        if !(positive(pad.torsion_radius_m)
+            && pad.torsion_radius_m <= 0.5 * pad.width_m.max(pad.height_m))
+        {
+            return Err(self.invalid(format!(
+                "pad torsion_radius_m = {} must be positive and fit on the pad",
+                pad.torsion_radius_m
+            )));
+        }
         if !(self.max_force_n.is_finite() && self.max_force_n > 0.0) {
             return Err(self.invalid(format!(
                 "non-positive grip force: max_force_n = {}",
@@ -160,15 +172,34 @@ impl Gripper {
         Ok(())
     }
 
-    /// Pad sample offsets (x, z) in the TCP frame used for the closing rays: the centre and
+    /// Pad sample offsets (x, z) in the TCP frame used for the closing rays: the centre,
     /// four points at 80 % of the half extents, so an edge of the pad that meets the surface
-    /// first is noticed.
-    pub(crate) fn pad_ray_offsets(&self) -> [(f64, f64); 5] {
+    /// first is noticed, and one on the fingertip's line ([`Gripper::fingertip_line_z_m`]),
+    /// so a part lower than the corner rays (a knife lying flat) is touched at all.
+    pub(crate) fn pad_ray_offsets(&self) -> [(f64, f64); 6] {
         let hx = 0.4 * self.pad.width_m;
         let hz = 0.4 * self.pad.height_m;
-        [(0.0, 0.0), (hx, hz), (-hx, hz), (hx, -hz), (-hx, -hz)]
+        let tip = self.fingertip_line_z_m();
+        [(0.0, 0.0), (hx, hz), (-hx, hz), (hx, -hz), (-hx, -hz), (0.0, tip)]
+    }
+
+    /// TCP z of the lowest line of the pad that can press on a surface: 0.5 mm inside the
+    /// pad's edge at the fingertip, or the finger box's tip if that is nearer, metres.
+    pub fn fingertip_line_z_m(&self) -> f64 {
+        let pad_edge = 0.5 * self.pad.height_m;
+        let tip = self.finger_box.centre_m[2] + self.finger_box.half_extents_m[2];
+        (pad_edge.min(tip) - FINGERTIP_INSET_M).max(0.0)
+    }
+
+    /// TCP z of the fingertip (the finger box's end along the approach), metres.
+    pub fn fingertip_z_m(&self) -> f64 {
+        self.finger_box.centre_m[2] + self.finger_box.half_extents_m[2]
     }
 }
+
+/// How far inside the pad's fingertip edge the lowest closing ray runs, metres: the rubber's
+/// rounded edge does not press.
+const FINGERTIP_INSET_M: f64 = 0.0005;
 
 fn check_box(b: &BoxSpec) -> Result<(), String> {
     if b.centre_m.iter().any(|v| !v.is_finite()) {

@@ -19,8 +19,16 @@
 //! - **Candidates.** Level closing axes, a second axis across the surface's footprint, and
 //!   several depths along the approach per candidate (`candidates`): the paper's single pose
 //!   per sample closes, on a tabletop object, through the table or the unseen underside.
-//! - **Contact normals** are the mean recovered normal under a quarter of the pad, not one
-//!   sample's: a single pSDF normal is tens of degrees noisy where the views were grazing.
+//! - **Contact normals** are fitted to the patch the pad touches, not one sample's: a plane
+//!   through the recovered points under the pad's whole footprint (within 2.5 mm of the
+//!   contact along the push), weighted by 1/c_i; a strip too thin to fix a plane (a 6 mm
+//!   shaft) takes the 1/c_i-weighted mean normal of its points. A single pSDF normal is tens
+//!   of degrees noisy where the views were grazing.
+//! - **The fingertip ray.** Each pad casts a closing ray along its fingertip's line as well as
+//!   its centre and corners, so a knife, spatula or spoon handle lying flat, lower than the
+//!   corner rays reach at the deepest pose the table allows, is pinched from above with the
+//!   fingertips within a few millimetres of the table (the gripper file's finger box and pad
+//!   give the line).
 //! - **Only two-finger parallel hands** are planned for; a gripper file with another finger
 //!   count is rejected with an error that says so, rather than planned for wrongly.
 //! - **P3 (eq. 5)** is stated per constraint, not per contact. With one constraint per
@@ -29,17 +37,30 @@
 //!   but stays on the scale of a single T, so the weights keep their meaning for any number of
 //!   fingers.
 //! - **P1 (eq. 3)** uses θ as the friction cone's full aperture, exactly as the equation
-//!   reads: a contact is inside the cone when |π − α| < θ/2. α is measured against the line
+//!   reads: a contact is inside the cone when |π − α| < θ/2. θ comes from the gripper file's
+//!   pad friction, θ/2 = atan(μ) (Coulomb's cone): the paper's θ = 0.54 rad is μ = tan(0.27)
+//!   ≈ 0.28, while the Panda's rubber pads have μ = 0.5, θ = 0.93 rad, the coefficient the
+//!   evaluation's judge uses. `PlannerConfig::friction_cone_rad` still sets θ explicitly. α is measured against the line
 //!   joining the two contacts, not the closing axis: contacts offset across the axis make the
 //!   squeeze turn the object unless that line is inside both cones (the antipodal condition).
 //!   A finger's contact is the centroid of its pad rays that touch within the pad's 1 mm
 //!   compliance, as the evaluation's judge takes it. Candidates outside the cone (P1 = 0) are
 //!   dropped rather than returned with a low score, so every returned grasp is force-closing
-//!   in the paper's sense. On the simulated Table I (30 trials) these two changes took the
-//!   cup's handover stability from 47 % to 53 % and the screwdriver's tool use from 80 % to
-//!   97 %.
+//!   in the paper's sense.
 //! - **P2 (eq. 4)**: the factor (1 − 3u) is clamped to [0, 1] because a noisy variation
 //!   estimate can exceed 1/3 by a hair.
+//! - **P4, the weight (not in the paper)** (`mass`): the centre of mass is estimated from
+//!   the completed shape and the class's per-part densities, and a grasp scores 1 − the
+//!   friction utilisation of its pads carrying the weight (gravity torque about the contact
+//!   line against the pads' torsional and tangential friction at the gripper's rated force).
+//!   Eq. 2 becomes `(1 − w4)(w1·P1 + w2·P2 + w3·P3) + w4·P4`, so the paper's three weights
+//!   keep their ratios; a grasp with P4 = 0 is dropped. The paper's baseline keeps w4 = 0
+//!   and drops nothing for P4 (the evaluation reports a "baseline + P4" beside it). P4 is
+//!   physical: it changes with size and gravity, where T_i is invariant (H3).
+//! - **Refusals (not in the paper).** A task plan returns only grasps whose P3 reaches a
+//!   floor (0.2); when none does, the output is an explicit refusal naming the criterion
+//!   (P3, P4 or no candidate at all) with the drop counts, and the best grasp found is
+//!   offered apart, marked not task-suitable, never as a task grasp.
 //! - **Reachability** is the last check (it costs an IK solve per pose): a grasp is kept only
 //!   if the arm reaches it and a pre-grasp pose 10 cm back along the approach axis.
 
@@ -51,6 +72,7 @@ mod criteria;
 mod gripper;
 mod hand;
 mod json;
+mod mass;
 mod optimise;
 mod planner;
 mod sampling;
@@ -59,11 +81,15 @@ mod support;
 
 pub use candidates::{advanced, candidate_start, closing_axes, ClosingAxis};
 pub use closing::{close_fingers, CloseFailure, ClosedGrasp};
-pub use config::{PlannerConfig, DEFAULT_WEIGHTS};
+pub use config::{PlannerConfig, DEFAULT_P4_WEIGHT, DEFAULT_WEIGHTS};
 pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;
-pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
+pub use json::{ContactJson, GraspJson, MassJson, PlanOutputJson, RefusalJson, ScoreJson};
+pub use mass::{
+    hold_utilisation, p4_hold, volume_samples, DensitySource, MassEstimate, PadGrip, VolumeSample,
+    UNIFORM_DENSITY_KG_M3,
+};
 pub use planner::{plan, plan_in_scene, ArmReach, DropReason};
 pub use sampling::sample_without_replacement;
 pub use scene::PlanningScene;
@@ -123,7 +149,7 @@ pub struct Contact {
     pub normal: Vector3,
 }
 
-/// The score breakdown of eq. 2: `total = w1·p1 + w2·p2 + w3·p3`.
+/// The score breakdown of eq. 2 with our P4: `total = (1 − w4)(w1·p1 + w2·p2 + w3·p3) + w4·p4`.
 #[derive(Debug, Clone, Copy, PartialEq, Default)]
 pub struct Score {
     /// Weighted total P(S | x, g) in [0, 1].
@@ -135,6 +161,9 @@ pub struct Score {
     /// Task suitability at the contacts (eq. 5). Reported in baseline mode too when task
     /// scores are available, but then weighted by zero.
     pub p3: f64,
+    /// The pads hold the estimated weight (`mass`): 1 − the worse pad's friction
+    /// utilisation. Reported in the paper's baseline too, but then weighted by zero.
+    pub p4: f64,
 }
 
 /// One planned grasp.
@@ -154,15 +183,74 @@ pub struct Grasp {
     pub joints: [f64; 7],
 }
 
+/// Why a plan returned no grasp (for a task: no task-suitable grasp).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum RefusalReason {
+    /// Grasps were found, but every one's P3 is below the configured floor.
+    P3BelowFloor,
+    /// Every candidate that closed inside the friction cone was dropped by P4: the pads
+    /// cannot hold the object's weight there.
+    P4CannotHold,
+    /// No candidate passed the checks (the drop counts say which failed).
+    NoCandidate,
+}
+
+impl RefusalReason {
+    /// The key on the wire.
+    pub fn key(&self) -> &'static str {
+        match self {
+            RefusalReason::P3BelowFloor => "p3_below_floor",
+            RefusalReason::P4CannotHold => "p4_cannot_hold",
+            RefusalReason::NoCandidate => "no_candidate",
+        }
+    }
+}
+
+/// An explicit "no (task-suitable) grasp": the reason, in words and as a key, with the drop
+/// counts of [`PlanOutput::dropped`] alongside.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Refusal {
+    /// Which criterion refused.
+    pub reason: RefusalReason,
+    /// A sentence for people: what was found and why it is not returned.
+    pub message: String,
+}
+
 /// The planner's result.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct PlanOutput {
-    /// Grasps ranked best first; the first is the locally optimised best candidate.
+    /// Grasps ranked best first; the first is the locally optimised best candidate. For a
+    /// task-guided plan only task grasps (P3 at or above the floor) are here.
     pub grasps: Vec<Grasp>,
+    /// Set when `grasps` is empty: why.
+    pub refusal: Option<Refusal>,
+    /// With a refusal for P3: the best grasp found, which holds by the planner's checks but
+    /// is **not task-suitable**; never a task grasp.
+    pub not_task_suitable: Option<Grasp>,
+    /// The mass estimate P4 used (`None`: the completed shape had no volume, P4 unused).
+    pub mass: Option<MassEstimate>,
     /// How many candidates were dropped, by reason (see [`DropReason::key`]).
     pub dropped: BTreeMap<String, usize>,
     /// Wall time per stage, milliseconds.
     pub timings_ms: BTreeMap<String, f64>,
+}
+
+impl PlanOutput {
+    /// One line for people: the best grasp's score breakdown, or the refusal.
+    pub fn breakdown_line(&self) -> String {
+        match (self.grasps.first(), &self.refusal) {
+            (Some(g), _) => {
+                let s = g.score;
+                format!(
+                    "P1 {:.2} · P2 {:.2} · P3 {:.2} · P4 {:.2}",
+                    s.p1, s.p2, s.p3, s.p4
+                )
+            }
+            (None, Some(r)) => format!("refused ({})", r.reason.key()),
+            (None, None) => "no grasp".to_string(),
+        }
+    }
 }
 
 #[cfg(test)]

@@ -6,10 +6,11 @@ use super::closing::{close_fingers, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
 use super::hand::HandGeometry;
+use super::mass::{p4_hold, MassEstimate, PadGrip};
 use super::optimise::optimise;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
-use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
+use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Refusal, RefusalReason, Score};
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -44,6 +45,8 @@ pub enum DropReason {
     UnobservedContact,
     /// A contact is outside the friction cone (P1 = 0).
     FrictionCone,
+    /// The pads cannot hold the estimated weight at these contacts (P4 = 0).
+    CannotHold,
     /// The hand at the pre-closing opening overlaps the reconstructed mesh.
     ObjectCollision,
     /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
@@ -61,6 +64,7 @@ impl DropReason {
             DropReason::UnobservedContact => "unobserved_contact",
             DropReason::ObjectCollision => "object_collision",
             DropReason::FrictionCone => "friction_cone",
+            DropReason::CannotHold => "p4_cannot_hold",
             DropReason::Unreachable => "unreachable",
         }
     }
@@ -89,6 +93,12 @@ struct Context<'a> {
     reach: &'a dyn ArmReach,
     config: &'a PlannerConfig,
     weights: Weights,
+    /// θ of eq. 3, radians.
+    cone_rad: f64,
+    /// The mass estimate for P4, and whether P4 drops and weighs (see `p4_active`).
+    mass: Option<&'a MassEstimate>,
+    p4_active: bool,
+    grip: PadGrip,
 }
 
 /// Radius of the patch whose mean normal is a contact's normal, as a fraction of the pad's
@@ -98,6 +108,20 @@ const PAD_FOOTPRINT: f64 = 0.25;
 /// Points whose normal is within 60° of facing the pad count towards its normal; the
 /// side faces of a small part (a handle's edges, at 90°) are left out.
 const FACING_COS: f64 = 0.5;
+
+/// Surface points within this distance of a contact along the push are under the pad: the
+/// pad's 1 mm compliance and the noise of the recovered surface, metres.
+const PATCH_DEPTH_M: f64 = 0.0025;
+
+/// Fewest points under a pad for a fitted normal.
+const PATCH_MIN_POINTS: usize = 5;
+
+/// Standard deviation of the patch's second principal axis below which the patch is a strip
+/// and its plane is not fitted, metres.
+const PATCH_MIN_SPREAD_M: f64 = 0.0015;
+
+/// Floor of c_i in the patch weights 1/c_i, metres.
+const MIN_SIGMA_M: f64 = 1e-4;
 
 /// A contact on a wall of the table completion counts when observed surface lies within
 /// this distance of it: the wall's top band, right under a seen lower rim, metres. On the
@@ -148,7 +172,8 @@ impl Context<'_> {
                 .nearest(point)
                 .ok_or(DropReason::NoContact)?;
             let normal = if closed.contacts_observed[k] {
-                self.pad_normal(point, &push)
+                self.patch_normal(point, &push, &tcp)
+                    .or_else(|| self.pad_normal(point, &push))
                     .unwrap_or(self.surface.normals[i])
             } else if distance_m <= WALL_BAND_M {
                 self.wall_normal(point, &push)
@@ -166,9 +191,22 @@ impl Context<'_> {
                 task.push(s[i]);
             }
         }
-        let p1 = p1_contact_angle(&angles, cfg.friction_cone_rad);
+        let p1 = p1_contact_angle(&angles, self.cone_rad);
         if p1 <= 0.0 {
             return Err(DropReason::FrictionCone);
+        }
+        let p4 = self.mass.map_or(0.0, |mass| {
+            p4_hold(
+                &contacts[0].point,
+                &contacts[1].point,
+                mass,
+                &-self.scene.table.normal.into_inner(),
+                cfg.p4_load_factor_g * super::mass::GRAVITY_M_S2,
+                &self.grip,
+            )
+        });
+        if self.p4_active && p4 <= 0.0 {
+            return Err(DropReason::CannotHold);
         }
         let p2 = p2_surface_quality(&quality, cfg.c_max_m);
         let p3 = if task.is_empty() { 0.0 } else { p3_task(&task) };
@@ -178,10 +216,11 @@ impl Context<'_> {
                 width_m: closed.opening_m,
                 contacts,
                 score: Score {
-                    total: self.weights.total(p1, p2, p3),
+                    total: self.weights.total(p1, p2, p3, p4),
                     p1,
                     p2,
                     p3,
+                    p4,
                 },
                 joints: [0.0; 7],
             },
@@ -200,6 +239,63 @@ impl Context<'_> {
     fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
         self.facing_normal_sum(contact, push, self.pad_footprint_m())
             .try_normalize(1e-9)
+    }
+
+    /// The normal of the surface under the whole pad at `contact`: a plane fitted to the
+    /// recovered points inside the pad's footprint (its width along the TCP's x, its height
+    /// along z) within [`PATCH_DEPTH_M`] of the contact along the push, weighted by 1/c_i so
+    /// that well-observed points decide, oriented against the push. Where the patch is a
+    /// strip too thin to fix a plane (a 6 mm shaft), the weighted mean normal of its points.
+    /// `None` when fewer than [`PATCH_MIN_POINTS`] points face the pad.
+    fn patch_normal(&self, contact: &Point3, push: &Vector3, tcp: &Isometry3) -> Option<Vector3> {
+        let pad = &self.gripper.pad;
+        let x = tcp.rotation * Vector3::x();
+        let z = tcp.rotation * Vector3::z();
+        let reach_m = 0.5 * pad.width_m.hypot(pad.height_m) + PATCH_DEPTH_M;
+        let mut weight_sum = 0.0;
+        let mut centroid = Vector3::zeros();
+        let mut mean_normal = Vector3::zeros();
+        let mut members = Vec::new();
+        for (j, _) in self.scene.index.within(contact, reach_m) {
+            let d = self.surface.points[j] - contact;
+            let n = self.surface.normals[j];
+            if d.dot(&x).abs() > pad.width_m / 2.0
+                || d.dot(&z).abs() > pad.height_m / 2.0
+                || d.dot(push).abs() > PATCH_DEPTH_M
+                || n.dot(push) >= -FACING_COS
+            {
+                continue;
+            }
+            let w = 1.0 / self.surface.uncertainty_m[j].max(MIN_SIGMA_M);
+            weight_sum += w;
+            centroid += d * w;
+            mean_normal += n * w;
+            members.push((d, w));
+        }
+        if members.len() < PATCH_MIN_POINTS {
+            return None;
+        }
+        centroid /= weight_sum;
+        let mut covariance = nalgebra::Matrix3::zeros();
+        for (d, w) in &members {
+            let r = d - centroid;
+            covariance += r * r.transpose() * (*w / weight_sum);
+        }
+        let eigen = covariance.symmetric_eigen();
+        let mut order = [0usize, 1, 2];
+        order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+        let spread_m2 = eigen.eigenvalues[order[1]];
+        let fitted = if spread_m2 >= PATCH_MIN_SPREAD_M * PATCH_MIN_SPREAD_M {
+            let n: Vector3 = eigen.eigenvectors.column(order[0]).clone_owned();
+            if n.dot(push) > 0.0 {
+                -n
+            } else {
+                n
+            }
+        } else {
+            mean_normal
+        };
+        fitted.try_normalize(1e-9)
     }
 
     /// Radius of the patch a pad feels, metres.
@@ -388,7 +484,7 @@ pub fn plan_in_scene(
     config: &PlannerConfig,
 ) -> Result<PlanOutput, GraspError> {
     let t_start = Instant::now();
-    let weights = config.effective_weights()?;
+    let mut weights = config.effective_weights()?;
     scene.check_surface(surface)?;
     gripper.validate()?;
     if let Some(s) = task_scores {
@@ -413,6 +509,11 @@ pub fn plan_in_scene(
     }
     let sampling_ms = ms(t_sample);
 
+    let mass = scene.mass.as_ref();
+    if mass.is_none() {
+        // No volume to weigh: P4 cannot be judged and neither weighs nor drops.
+        weights = weights.with_p4(0.0);
+    }
     let ctx = Context {
         surface,
         scores: task_scores,
@@ -423,6 +524,14 @@ pub fn plan_in_scene(
         reach,
         config,
         weights,
+        cone_rad: config.cone_rad(gripper),
+        mass,
+        p4_active: config.p4_active() && mass.is_some(),
+        grip: PadGrip {
+            force_n: gripper.max_force_n,
+            friction_coefficient: gripper.pad.friction_coefficient,
+            torsion_radius_m: gripper.pad.torsion_radius_m,
+        },
     };
 
     // Candidates: every start × every rotation, in a fixed order.
@@ -452,6 +561,18 @@ pub fn plan_in_scene(
 
     // Stable sort: ties keep sampling order.
     valid.sort_by(|a, b| b.score.total.total_cmp(&a.score.total));
+    // A task plan returns task grasps only; the rest are counted and the best kept apart.
+    let task_plan = !config.baseline;
+    let (mut valid, below_floor): (Vec<Grasp>, Vec<Grasp>) = if task_plan {
+        valid
+            .into_iter()
+            .partition(|g| g.score.p3 >= config.p3_floor)
+    } else {
+        (valid, Vec::new())
+    };
+    if !below_floor.is_empty() {
+        dropped.insert("p3_below_floor".to_string(), below_floor.len());
+    }
     let t_opt = Instant::now();
     if let Some(best) = valid.first().cloned() {
         let (optimised, _) = optimise(
@@ -461,10 +582,21 @@ pub fn plan_in_scene(
             config.optimise_position_m,
             |pose| ctx.evaluate(pose),
         );
-        valid[0] = optimised;
+        // The optimiser may not leave the task region: below the floor, keep the candidate.
+        if !task_plan || optimised.score.p3 >= config.p3_floor {
+            valid[0] = optimised;
+        }
     }
     let optimise_ms = ms(t_opt);
     valid.truncate(config.max_grasps);
+    let refusal = valid
+        .is_empty()
+        .then(|| refusal(&dropped, below_floor.first(), config, task_plan));
+    let not_task_suitable = if valid.is_empty() {
+        below_floor.into_iter().next()
+    } else {
+        None
+    };
 
     let mut timings_ms = BTreeMap::new();
     timings_ms.insert("sampling".to_string(), sampling_ms);
@@ -473,9 +605,54 @@ pub fn plan_in_scene(
     timings_ms.insert("total".to_string(), ms(t_start));
     Ok(PlanOutput {
         grasps: valid,
+        refusal,
+        not_task_suitable,
+        mass: mass.copied(),
         dropped,
         timings_ms,
     })
+}
+
+/// Why nothing is returned: P3 below the floor when grasps were found, P4 when it dropped
+/// candidates that had passed every earlier check, else no candidate at all.
+fn refusal(
+    dropped: &BTreeMap<String, usize>,
+    best_below_floor: Option<&Grasp>,
+    config: &PlannerConfig,
+    task_plan: bool,
+) -> Refusal {
+    let what = if task_plan { "task-suitable grasp" } else { "grasp" };
+    let counts = dropped
+        .iter()
+        .map(|(k, v)| format!("{k}: {v}"))
+        .collect::<Vec<_>>()
+        .join(", ");
+    if let Some(best) = best_below_floor {
+        return Refusal {
+            reason: RefusalReason::P3BelowFloor,
+            message: format!(
+                "no {what} found: the best grasp has P3 = {:.3}, below the floor {:.2} (dropped: {counts})",
+                best.score.p3, config.p3_floor
+            ),
+        };
+    }
+    let cannot_hold = dropped
+        .get(DropReason::CannotHold.key())
+        .copied()
+        .unwrap_or(0);
+    if cannot_hold > 0 {
+        Refusal {
+            reason: RefusalReason::P4CannotHold,
+            message: format!(
+                "no {what} found: at {cannot_hold} candidates inside the friction cone the pads cannot hold the object's weight (P4 = 0) (dropped: {counts})"
+            ),
+        }
+    } else {
+        Refusal {
+            reason: RefusalReason::NoCandidate,
+            message: format!("no {what} found: every candidate failed a check (dropped: {counts})"),
+        }
+    }
 }
 
 fn ms(since: Instant) -> f64 {

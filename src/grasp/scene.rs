@@ -5,10 +5,11 @@
 //! session that plans several tasks on one perception, or an evaluation that plans every
 //! model on one capture, builds it once.
 
+use super::mass::{volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3};
 use super::support::ClosingMesh;
 use super::GraspError;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Plane, Surface, TriMesh};
+use crate::geometry::{Plane, Point3, Surface, TriMesh};
 
 /// A surface's planning indexes and the table they were built against.
 pub struct PlanningScene {
@@ -18,6 +19,11 @@ pub struct PlanningScene {
     pub(crate) mesh: ClosingMesh,
     /// The support plane the mesh was completed down to.
     pub(crate) table: Plane,
+    /// The completed shape as solid column pieces (for the mass estimate of P4).
+    volume: Vec<VolumeSample>,
+    /// The object's mass and centre of mass: uniform density until
+    /// [`PlanningScene::set_densities`] is given the class's parts.
+    pub(crate) mass: Option<MassEstimate>,
     /// How many surface points the index was built over: a check that the scene and the
     /// surface handed to the planner belong together.
     surface_points: usize,
@@ -36,6 +42,12 @@ impl PlanningScene {
             || ClosingMesh::new(mesh, table),
         );
         let closing = closing?;
+        let volume = volume_samples(&closing, table);
+        let mass = MassEstimate::from_samples(
+            &volume,
+            |_| UNIFORM_DENSITY_KG_M3,
+            DensitySource::Uniform,
+        );
         // Vertices, triangles and ~2 BVH nodes per triangle (64 B each), and the kd-tree.
         let triangles = closing
             .parts()
@@ -45,11 +57,16 @@ impl PlanningScene {
             .parts()
             .map(|(m, _)| m.vertices().len())
             .sum::<usize>();
-        let memory_bytes = vertices * 24 + triangles * (12 + 128) + surface.len() * 40;
+        let memory_bytes = vertices * 24
+            + triangles * (12 + 128)
+            + surface.len() * 40
+            + volume.len() * std::mem::size_of::<VolumeSample>();
         Ok(PlanningScene {
             index,
             mesh: closing,
             table: *table,
+            volume,
+            mass,
             surface_points: surface.len(),
             memory_bytes,
         })
@@ -58,6 +75,37 @@ impl PlanningScene {
     /// The table plane the scene was built against.
     pub fn table(&self) -> &Plane {
         &self.table
+    }
+
+    /// Re-estimates the mass with a density per point of the object (kg/m³), e.g. the
+    /// class's parts by nearest skeleton link (`keypoints::ClassDef::density_at`).
+    pub fn set_densities(&mut self, density_kg_m3: impl Fn(&Point3) -> f64) {
+        self.mass =
+            MassEstimate::from_samples(&self.volume, density_kg_m3, DensitySource::ClassParts);
+    }
+
+    /// Re-estimates the mass with `class`'s part densities placed by `keypoints` (each
+    /// piece takes the part of its nearest link). A class without densities keeps the
+    /// uniform estimate; returns whether the class's densities were used.
+    pub fn set_class_densities(
+        &mut self,
+        class: &crate::keypoints::ClassDef,
+        keypoints: &crate::keypoints::Keypoints3d,
+    ) -> bool {
+        if class.densities.is_none() {
+            return false;
+        }
+        self.set_densities(|p| {
+            class
+                .density_at(keypoints, p)
+                .unwrap_or(UNIFORM_DENSITY_KG_M3)
+        });
+        true
+    }
+
+    /// The mass estimate P4 uses; `None` when the completed shape has no volume.
+    pub fn mass(&self) -> Option<&MassEstimate> {
+        self.mass.as_ref()
     }
 
     /// Approximate bytes held by the indexes.

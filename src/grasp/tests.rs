@@ -75,7 +75,7 @@ fn check_grasps(out: &PlanOutput, mesh: &TriMesh, gripper: &Gripper, config: &Pl
         for (c, push) in g.contacts.iter().zip([-y, y]) {
             let off = std::f64::consts::PI - push.dot(&c.normal).clamp(-1.0, 1.0).acos();
             assert!(
-                off.abs() < config.friction_cone_rad / 2.0,
+                off.abs() < config.cone_rad(gripper) / 2.0,
                 "contact {off} rad outside the cone"
             );
         }

@@ -29,6 +29,11 @@ pub struct ClassDef {
     /// Tasks whose model is borrowed from another class, by task name.
     #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
     pub borrow: BTreeMap<String, Borrow>,
+    // --- part densities (the planner's P4); parsed and checked in `densities.rs` ---
+    /// Material density of each part and which part each link's points belong to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub densities: Option<super::PartDensities>,
+    // --- end of part densities ---
 }
 
 /// A skeleton link: a segment between two keypoints that defines a frame at `from`.
@@ -158,6 +163,7 @@ impl ClassDef {
         for (task, borrow) in &self.borrow {
             self.validate_borrow_locally(task, borrow)?;
         }
+        self.validate_densities()?;
         Ok(())
     }
 

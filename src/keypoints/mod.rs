@@ -18,11 +18,13 @@
 //! that noise would spin around the link.
 
 mod class_def;
+mod densities;
 pub mod frame;
 mod multiview;
 mod triangulate;
 
 pub use class_def::{validate_borrows, Borrow, ClassDef, Link};
+pub use densities::PartDensities;
 pub use frame::{
     distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
     LINK_TIE_TOLERANCE_M,
@@ -106,6 +108,14 @@ pub enum KeypointError {
         from: String,
         /// Link target keypoint.
         to: String,
+    },
+    /// A class's part densities (P4's mass estimate) are inconsistent.
+    #[error("class {class:?}: densities: {why}")]
+    BadDensities {
+        /// The class.
+        class: String,
+        /// What is wrong.
+        why: String,
     },
     /// A keypoint or object point is NaN or infinite.
     #[error("{what} is not finite")]

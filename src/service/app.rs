@@ -51,6 +51,8 @@ pub struct RecentPlan {
     pub grasps: usize,
     /// Best score, if any grasp.
     pub best_score: Option<f64>,
+    /// The best grasp's P1–P4, or the refusal's reason.
+    pub breakdown: String,
     /// Wall time of the whole plan call, milliseconds.
     pub latency_ms: f64,
     /// The heatmap of the task scores with the best grasp, PNG bytes.

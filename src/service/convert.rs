@@ -311,8 +311,23 @@ pub fn grasp_to_pb(rank: usize, grasp: &crate::grasp::Grasp) -> pb::Grasp {
             p1: grasp.score.p1,
             p2: grasp.score.p2,
             p3: grasp.score.p3,
+            p4: grasp.score.p4,
         }),
         joints_rad: grasp.joints.to_vec(),
+    }
+}
+
+/// The refusal fields of a plan's response (`found`, `refusal`, `not_task_suitable`), the
+/// rest left default for the caller's struct update.
+pub fn refusal_fields(output: &crate::grasp::PlanOutput) -> pb::PlanGraspResponse {
+    pb::PlanGraspResponse {
+        found: !output.grasps.is_empty(),
+        refusal: output.refusal.as_ref().map(|r| pb::Refusal {
+            reason: r.reason.key().to_string(),
+            message: r.message.clone(),
+        }),
+        not_task_suitable: output.not_task_suitable.as_ref().map(|g| grasp_to_pb(0, g)),
+        ..Default::default()
     }
 }
 

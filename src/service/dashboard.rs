@@ -124,7 +124,7 @@ pub fn render(app: &App) -> String {
         for p in plans {
             let _ = write!(
                 html,
-                "<div class=\"plan\"><b>{} / {}</b><br>model {} v{} · {} grasps · best {} · {:.0} ms",
+                "<div class=\"plan\"><b>{} / {}</b><br>model {} v{} · {} grasps · best {} ({}) · {:.0} ms",
                 escape(&p.object_class),
                 escape(&p.task),
                 escape(&p.model_id),
@@ -133,6 +133,7 @@ pub fn render(app: &App) -> String {
                 p.best_score
                     .map(|s| format!("{s:.3}"))
                     .unwrap_or_else(|| "–".into()),
+                escape(&p.breakdown),
                 p.latency_ms
             );
             if p.heatmap_png.is_some() {

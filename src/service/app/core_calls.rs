@@ -225,11 +225,10 @@ impl App {
                     )
                 })?);
                 let extraction = &fresh.extraction;
-                let scene = Arc::new(PlanningScene::new(
-                    &extraction.surface,
-                    &extraction.mesh,
-                    &session.table,
-                )?);
+                let mut scene =
+                    PlanningScene::new(&extraction.surface, &extraction.mesh, &session.table)?;
+                scene.set_class_densities(&class, &fresh.keypoints.keypoints);
+                let scene = Arc::new(scene);
                 session.perception = Some(CachedPerception {
                     frames_fused: session.frames_fused,
                     seed: req.seed,
@@ -311,6 +310,7 @@ impl App {
             model_version,
             grasps: report.output.grasps.len(),
             best_score: report.output.grasps.first().map(|g| g.score.total),
+            breakdown: report.output.breakdown_line(),
             latency_ms: timings_ms.values().sum(),
             heatmap_png,
             surface_ply,
@@ -342,6 +342,7 @@ impl App {
                 .iter()
                 .map(|(k, v)| (k.clone(), *v as u64))
                 .collect(),
+            ..convert::refusal_fields(&report.output)
         })
     }
 

@@ -1,0 +1,341 @@
+//! P4, our criterion beyond the paper: can the pads hold the object's weight at this grasp?
+//!
+//! The paper's eq. 2 has no mass term: its stability came from grasps that happened to lie
+//! near the centre of mass. A task region far from it (a hammer's handle end) lets the
+//! object turn in the hand, so we estimate the mass distribution and score the grasp by the
+//! load its two soft-finger pads must carry.
+//!
+//! - **Volume.** The completed shape (the reconstruction and its walls down to the table,
+//!   `support`) is integrated in vertical columns on a grid over its footprint: each
+//!   column's ray crossings pair up into solid intervals, and a column still inside when it
+//!   reaches the table is solid down to it (the same assumption as the walls). A cup's
+//!   inside is seen from above, so its cavity is not counted.
+//! - **Density.** Each interval takes a density from a caller-supplied function of its
+//!   midpoint: the class's per-part densities via the nearest skeleton link
+//!   (`keypoints::ClassDef::density_at`), or a uniform [`UNIFORM_DENSITY_KG_M3`] when no
+//!   class densities are given (the estimate says which).
+//! - **Load.** The weight times a lift margin (1.5 g by default, the evaluation's figure)
+//!   acts at the centre of mass. Its torque about the contacts' midpoint splits into the
+//!   component along the contact line, which only the pads' torsional friction resists
+//!   ((2/3)·μ·r per newton each, r = the gripper file's `torsion_radius_m`), and the rest,
+//!   which a couple of tangential forces across the fingers carries, on top of half the
+//!   weight each. Each pad is squeezed with the gripper's rated force less half the weight's
+//!   component along the line. The utilisation u of the worse pad's elliptic limit surface,
+//!   `(t/μλ)² + (τ/μ_t λ)²`, gives `P4 = 1 − u` (0 when u ≥ 1: the pads cannot hold it).
+//!
+//! P4 depends on size and gravity: it is physical, not invariant like T_i (H3).
+
+use super::support::ClosingMesh;
+use crate::geometry::{Plane, Point3, Vector3};
+use parry3d_f64::query::Ray;
+use parry3d_f64::shape::CompositeShapeRef;
+
+/// Standard gravity, m/s².
+pub const GRAVITY_M_S2: f64 = 9.81;
+
+/// Density assumed when no part densities are known (water; most household plastics and
+/// woods are within a factor of two), kg/m³.
+pub const UNIFORM_DENSITY_KG_M3: f64 = 1000.0;
+
+/// Columns the footprint is divided into, about; the cell side is clamped to
+/// [`MIN_CELL_M`, `MAX_CELL_M`].
+const TARGET_COLUMNS: f64 = 1024.0;
+const MIN_CELL_M: f64 = 0.002;
+const MAX_CELL_M: f64 = 0.008;
+
+/// Most surface crossings followed down one column.
+const MAX_CROSSINGS: usize = 16;
+
+/// A solid piece of the completed shape: the midpoint of a column's interval and its volume.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct VolumeSample {
+    /// Midpoint of the interval, world frame.
+    pub point: Point3,
+    /// Volume, m³.
+    pub volume_m3: f64,
+}
+
+/// The completed shape as solid column pieces.
+pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
+    let up = table.normal.into_inner();
+    let (e1, e2) = horizontal_basis(&up);
+    let vertices = mesh.observed.vertices();
+    if vertices.is_empty() {
+        return Vec::new();
+    }
+    let (mut lo, mut hi) = ([f64::INFINITY; 2], [f64::NEG_INFINITY; 2]);
+    let mut top_m = f64::NEG_INFINITY;
+    for v in vertices {
+        let uv = [v.coords.dot(&e1), v.coords.dot(&e2)];
+        for k in 0..2 {
+            lo[k] = lo[k].min(uv[k]);
+            hi[k] = hi[k].max(uv[k]);
+        }
+        top_m = top_m.max(table.signed_distance_m(v));
+    }
+    if top_m <= 0.0 {
+        return Vec::new();
+    }
+    let area_m2 = (hi[0] - lo[0]) * (hi[1] - lo[1]);
+    let cell_m = (area_m2 / TARGET_COLUMNS)
+        .sqrt()
+        .clamp(MIN_CELL_M, MAX_CELL_M);
+    let cells = |k: usize| (((hi[k] - lo[k]) / cell_m).ceil() as usize).max(1);
+    let (nu, nv) = (cells(0), cells(1));
+    // A point of the table plane, from which column origins are offset.
+    let on_table = Point3::from(up * -table.offset_m);
+    let start_m = top_m + 0.01;
+    let mut samples = Vec::new();
+    for iu in 0..nu {
+        for iv in 0..nv {
+            let u = lo[0] + (iu as f64 + 0.5) * cell_m;
+            let v = lo[1] + (iv as f64 + 0.5) * cell_m;
+            let foot = on_table
+                + e1 * (u - on_table.coords.dot(&e1))
+                + e2 * (v - on_table.coords.dot(&e2));
+            for (low_m, high_m) in column_intervals(mesh, &foot, &up, start_m) {
+                samples.push(VolumeSample {
+                    point: foot + up * ((low_m + high_m) / 2.0),
+                    volume_m3: cell_m * cell_m * (high_m - low_m),
+                });
+            }
+        }
+    }
+    samples
+}
+
+/// Solid intervals (low, high heights above the table) of the column over `foot`.
+fn column_intervals(
+    mesh: &ClosingMesh,
+    foot: &Point3,
+    up: &Vector3,
+    start_m: f64,
+) -> Vec<(f64, f64)> {
+    let down = -up;
+    let mut intervals = Vec::new();
+    let mut height_m = start_m;
+    let mut entered_at: Option<f64> = None;
+    for _ in 0..MAX_CROSSINGS {
+        if height_m <= 0.0 {
+            break;
+        }
+        let ray = Ray::new(foot + up * height_m, down);
+        let hit = mesh
+            .parts()
+            .filter_map(|(part, _)| {
+                let (t, h) =
+                    CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, height_m, false)?;
+                let n = part.triangle(t).normal().map(|n| n.into_inner())?;
+                Some((h.time_of_impact, n.dot(&down) < 0.0))
+            })
+            .min_by(|a, b| a.0.total_cmp(&b.0));
+        let Some((toi_m, entering)) = hit else {
+            break;
+        };
+        let at_m = height_m - toi_m;
+        match (entering, entered_at) {
+            (true, None) => entered_at = Some(at_m),
+            (false, Some(top)) => {
+                intervals.push((at_m.max(0.0), top));
+                entered_at = None;
+            }
+            // Two entries in a row (an inner shell) or an exit never entered (a hole in
+            // the top): keep the outermost reading.
+            _ => {}
+        }
+        height_m = at_m - 1e-6;
+    }
+    if let Some(top) = entered_at {
+        intervals.push((0.0, top));
+    }
+    intervals.retain(|(low, high)| high > low);
+    intervals
+}
+
+fn horizontal_basis(up: &Vector3) -> (Vector3, Vector3) {
+    let seed = if up.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
+    let e1 = (seed - up * up.dot(&seed)).normalize();
+    (e1, up.cross(&e1))
+}
+
+/// Where the estimated densities came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum DensitySource {
+    /// The class file's per-part densities.
+    ClassParts,
+    /// [`UNIFORM_DENSITY_KG_M3`] everywhere.
+    Uniform,
+}
+
+/// The object's estimated mass and centre of mass.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct MassEstimate {
+    /// Mass, kg.
+    pub mass_kg: f64,
+    /// Centre of mass, world frame.
+    pub centre_of_mass: Point3,
+    /// Volume of the completed shape, m³.
+    pub volume_m3: f64,
+    /// Where the densities came from.
+    pub source: DensitySource,
+}
+
+impl MassEstimate {
+    /// Integrates `density_kg_m3` over the samples; `None` when there is no volume.
+    pub fn from_samples(
+        samples: &[VolumeSample],
+        density_kg_m3: impl Fn(&Point3) -> f64,
+        source: DensitySource,
+    ) -> Option<MassEstimate> {
+        let (mut mass_kg, mut moment, mut volume_m3) = (0.0, Vector3::zeros(), 0.0);
+        for s in samples {
+            let m = density_kg_m3(&s.point).max(0.0) * s.volume_m3;
+            mass_kg += m;
+            moment += s.point.coords * m;
+            volume_m3 += s.volume_m3;
+        }
+        (mass_kg > 0.0 && mass_kg.is_finite()).then(|| MassEstimate {
+            mass_kg,
+            centre_of_mass: Point3::from(moment / mass_kg),
+            volume_m3,
+            source,
+        })
+    }
+}
+
+/// The hand's side of P4: what the pads can give.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PadGrip {
+    /// Squeeze of each pad, newtons (the gripper's rated force).
+    pub force_n: f64,
+    /// Coulomb friction coefficient of the pads.
+    pub friction_coefficient: f64,
+    /// Soft-finger patch radius for torsional friction, metres.
+    pub torsion_radius_m: f64,
+}
+
+/// P4 for contacts `a` and `b` (world frame) holding `mass` under `down · acceleration`:
+/// `1 − u` of the worse pad (module header), 0 when the pads cannot hold it.
+pub fn p4_hold(
+    a: &Point3,
+    b: &Point3,
+    mass: &MassEstimate,
+    down: &Vector3,
+    acceleration_m_s2: f64,
+    grip: &PadGrip,
+) -> f64 {
+    let utilisation = hold_utilisation(a, b, mass, down, acceleration_m_s2, grip);
+    if utilisation.is_finite() {
+        (1.0 - utilisation).clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// The worse pad's limit-surface utilisation (≤ 1 holds; infinite when a pad is unloaded).
+pub fn hold_utilisation(
+    a: &Point3,
+    b: &Point3,
+    mass: &MassEstimate,
+    down: &Vector3,
+    acceleration_m_s2: f64,
+    grip: &PadGrip,
+) -> f64 {
+    let lever = a - b;
+    let Some(line) = lever.try_normalize(1e-9) else {
+        return f64::INFINITY;
+    };
+    let weight = down * (mass.mass_kg * acceleration_m_s2);
+    let midpoint = Point3::from((a.coords + b.coords) / 2.0);
+    let torque = (mass.centre_of_mass - midpoint).cross(&weight);
+    let torsion_nm = torque.dot(&line).abs();
+    let torque_across = torque - line * torque.dot(&line);
+    // The couple ±q at a and b whose moment (a − b) × q cancels the torque across the line.
+    let q = -lever.cross(&torque_across) / lever.norm_squared();
+    let weight_across = weight - line * weight.dot(&line);
+    let tangential_n = (-weight_across / 2.0 + q)
+        .norm()
+        .max((-weight_across / 2.0 - q).norm());
+    let normal_n = grip.force_n - weight.dot(&line).abs() / 2.0;
+    if normal_n <= 0.0 {
+        return f64::INFINITY;
+    }
+    let mu = grip.friction_coefficient;
+    let mu_t = 2.0 / 3.0 * mu * grip.torsion_radius_m;
+    let slide = tangential_n / (mu * normal_n);
+    let turn = (torsion_nm / 2.0) / (mu_t * normal_n);
+    slide.hypot(turn)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::TriMesh;
+    use crate::grasp::analytic::box_on_table;
+
+    fn closing(mesh: &TriMesh) -> ClosingMesh {
+        ClosingMesh::new(mesh, &Plane::table_z0()).unwrap()
+    }
+
+    const GRIP: PadGrip = PadGrip {
+        force_n: 70.0,
+        friction_coefficient: 0.5,
+        torsion_radius_m: 0.004,
+    };
+
+    #[test]
+    fn a_box_has_its_volume_and_centre() {
+        let mesh = box_on_table([0.1, 0.04, 0.03], [0.2, -0.1]);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        // The grid's cells straddle the box's edges: within 5 % of 120 cm³.
+        assert!((m.volume_m3 - 1.2e-4).abs() < 6e-6, "{}", m.volume_m3);
+        assert!((m.mass_kg - 0.12).abs() < 0.006);
+        let c = m.centre_of_mass;
+        assert!((c.x - 0.2).abs() < 1e-3 && (c.y + 0.1).abs() < 1e-3, "{c}");
+        assert!((c.z - 0.015).abs() < 1e-3, "{c}");
+    }
+
+    #[test]
+    fn densities_move_the_centre_of_mass() {
+        // A 20 cm bar; its +x half ten times as dense: the centre moves to x = +4.1 cm.
+        let mesh = box_on_table([0.2, 0.02, 0.02], [0.0, 0.0]);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(
+            &samples,
+            |p| if p.x > 0.0 { 10000.0 } else { 1000.0 },
+            DensitySource::ClassParts,
+        )
+        .unwrap();
+        let expected = (10.0 * 0.05 - 0.05) / 11.0;
+        assert!((m.centre_of_mass.x - expected).abs() < 2e-3, "{}", m.centre_of_mass);
+    }
+
+    #[test]
+    fn p4_falls_with_the_offset_of_the_centre_of_mass() {
+        let mass = |x: f64, kg: f64| MassEstimate {
+            mass_kg: kg,
+            centre_of_mass: Point3::new(x, 0.0, 0.01),
+            volume_m3: 1e-4,
+            source: DensitySource::Uniform,
+        };
+        let (a, b) = (Point3::new(0.0, 0.01, 0.01), Point3::new(0.0, -0.01, 0.01));
+        let down = -Vector3::z();
+        let g = 1.5 * 9.81;
+        // Centred 100 g: only the weight's tangential share, 0.74 N of 35 N available.
+        let centred = p4_hold(&a, &b, &mass(0.0, 0.1), &down, g, &GRIP);
+        assert!((centred - (1.0 - 0.1 * g / 2.0 / 35.0)).abs() < 1e-9, "{centred}");
+        // 500 g held 10 cm off its centre: 0.74 N·m of torsion against 0.19 N·m.
+        assert_eq!(p4_hold(&a, &b, &mass(0.1, 0.5), &down, g, &GRIP), 0.0);
+        let near = p4_hold(&a, &b, &mass(0.01, 0.5), &down, g, &GRIP);
+        let far = p4_hold(&a, &b, &mass(0.02, 0.5), &down, g, &GRIP);
+        assert!(near > far && far > 0.0, "{near} {far}");
+        // Coincident contacts cannot hold anything.
+        assert_eq!(p4_hold(&a, &a, &mass(0.0, 0.1), &down, g, &GRIP), 0.0);
+    }
+}
