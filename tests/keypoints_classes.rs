@@ -16,6 +16,7 @@ fn tool(name: &str, tip: &str) -> ClassDef {
         tasks: vec!["handover".into(), "tool_use".into()],
         borrow: BTreeMap::new(),
         completion: Default::default(),
+        densities: None,
     }
 }
 

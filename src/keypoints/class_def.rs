@@ -37,6 +37,11 @@ pub struct ClassDef {
     /// Shape priors that predict the unseen surface (empty: nothing is completed).
     #[serde(default, skip_serializing_if = "CompletionPriors::is_empty")]
     pub completion: CompletionPriors,
+    // --- part densities (the planner's P4); parsed and checked in `densities.rs` ---
+    /// Material density of each part and which part each link's points belong to.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub densities: Option<super::PartDensities>,
+    // --- end of part densities ---
 }
 
 /// Which symmetries of the class predict the surface no camera saw, and whether the object
@@ -211,6 +216,7 @@ impl ClassDef {
         for (task, borrow) in &self.borrow {
             self.validate_borrow_locally(task, borrow)?;
         }
+        self.validate_densities()?;
         self.validate_completion()
     }
 

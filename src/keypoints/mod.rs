@@ -20,6 +20,7 @@
 //! that noise would spin around the link.
 
 mod class_def;
+mod densities;
 pub mod frame;
 mod lift;
 mod multiview;
@@ -28,6 +29,7 @@ mod triangulate;
 pub use class_def::{
     validate_borrows, Borrow, ClassDef, CompletionPriors, Link, Symmetry, SymmetryKind,
 };
+pub use densities::PartDensities;
 pub use frame::{
     distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
     LINK_TIE_TOLERANCE_M,
@@ -132,6 +134,14 @@ pub enum KeypointError {
         from: String,
         /// Link target keypoint.
         to: String,
+    },
+    /// A class's part densities (P4's mass estimate) are inconsistent.
+    #[error("class {class:?}: densities: {why}")]
+    BadDensities {
+        /// The class.
+        class: String,
+        /// What is wrong.
+        why: String,
     },
     /// A keypoint or object point is NaN or infinite.
     #[error("{what} is not finite")]
