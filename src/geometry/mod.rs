@@ -12,6 +12,7 @@ mod mesh;
 pub mod neighbours;
 mod obb;
 pub mod ply;
+pub mod stl;
 mod pose;
 mod surface;
 pub mod variation;
