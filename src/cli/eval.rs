@@ -23,6 +23,13 @@ pub struct Args {
     /// Trials per class and model (split evenly over instances 1–3).
     #[arg(long, default_value_t = 30)]
     trials: usize,
+    /// `sim` for the procedural Table I, Fig. 5 and H3; `ycb` for the real scanned objects
+    /// of models/ycb/objects.json (`--trials` yaws each, table to `--out`/real_objects.md).
+    #[arg(long, default_value = "sim", value_parser = ["sim", "ycb"])]
+    objects: String,
+    /// Directory of the YCB scans, for `--objects ycb`.
+    #[arg(long, default_value = "../shared/data/ycb")]
+    scans: PathBuf,
     /// Trials per point of the H3 sweep.
     #[arg(long, default_value_t = 3)]
     sweep_trials: usize,
@@ -75,6 +82,9 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     let mut bench = Bench::new(&registry, &gripper, &reach);
     if args.full_res {
         bench.render = keygrasp::sim::RenderConfig::default();
+    }
+    if args.objects == "ycb" {
+        return run_real_objects(&bench, &args, started);
     }
 
     let mut jobs: Vec<(
@@ -256,5 +266,50 @@ fn write_heatmaps(bench: &Bench<'_>, args: &Args) -> anyhow::Result<()> {
             view.save_png(&args.out.join(format!("heatmap_{class}_{task}.png")))?;
         }
     }
+    Ok(())
+}
+
+/// `--objects ycb`: the protocol on every scanned object at `--trials` random yaws.
+fn run_real_objects(bench: &Bench<'_>, args: &Args, started: Instant) -> anyhow::Result<()> {
+    use keygrasp::eval::real_objects::{markdown, rows, run_real_trial, REAL_OBJECTS};
+    use keygrasp::sim::ycb::{YcbCatalog, YCB_CATALOG_FILE};
+    let catalog = YcbCatalog::load(&args.models.join(YCB_CATALOG_FILE))?;
+    let objects = REAL_OBJECTS
+        .iter()
+        .map(|id| catalog.build(id, &args.scans))
+        .collect::<Result<Vec<_>, _>>()?;
+    let jobs: Vec<(usize, usize)> = (0..objects.len())
+        .flat_map(|o| (0..args.trials).map(move |i| (o, i)))
+        .collect();
+    let bar = ProgressBar::new(jobs.len() as u64);
+    let results: Vec<Result<Trial, String>> = jobs
+        .par_iter()
+        .map(|&(o, i)| {
+            let r = run_real_trial(bench, &objects[o], i, args.seed)
+                .map_err(|e| format!("{} trial {i}: {e}", objects[o].id));
+            bar.inc(1);
+            r
+        })
+        .collect();
+    bar.finish();
+    let mut by_object: Vec<Vec<Trial>> = vec![Vec::new(); objects.len()];
+    for (&(o, _), result) in jobs.iter().zip(results) {
+        by_object[o].push(result.map_err(|e| anyhow::anyhow!("trial failed to run: {e}"))?);
+    }
+    let table: Vec<_> = objects
+        .iter()
+        .zip(&by_object)
+        .flat_map(|(y, trials)| rows(&y.id, &y.object.class, trials))
+        .collect();
+    let text = markdown(&table, started.elapsed().as_secs_f64());
+    std::fs::create_dir_all(&args.out)
+        .with_context(|| format!("creating {}", args.out.display()))?;
+    std::fs::write(args.out.join("real_objects.md"), &text)?;
+    std::fs::write(
+        args.out.join("real_objects.json"),
+        serde_json::to_vec_pretty(&serde_json::json!({ "rows": table, "trials": by_object }))?,
+    )?;
+    println!("{text}");
+    println!("wrote {}", args.out.display());
     Ok(())
 }

@@ -7,6 +7,7 @@
 //!   ground-truth part labels of `sim::task_region`.
 //! - [`protocol`]: the trials of Table I and Fig. 5 and the H3 sweep; [`report`] lays them
 //!   out like Table I with the paper's figures beside ours.
+//! - [`real_objects`]: the same protocol on real scanned objects (`sim::ycb`).
 //!
 //! Departures from the paper: no physical robot, so no dynamics — the lift is a load factor
 //! on gravity (1.5 g) and the contacts are rigid except for a 1 mm pad compliance; task
@@ -16,6 +17,7 @@
 pub mod hold;
 pub mod judge;
 pub mod protocol;
+pub mod real_objects;
 pub mod report;
 pub mod suitability;
 

@@ -20,7 +20,7 @@ use crate::keypoints::{ClassDef, Keypoints3d};
 use crate::pipeline::perceive::{perceive_frames, Perception};
 use crate::pipeline::plan::{plan, TaskScorer};
 use crate::robot::Reachability;
-use crate::sim::{render_scene, RenderConfig, Scene, SceneSpec};
+use crate::sim::{render_object_scene, render_scene, RenderConfig, Scene, SceneSpec, SimObject};
 use crate::task_model::{ModelRegistry, ResolvedModel};
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
@@ -177,7 +177,20 @@ pub struct Perceived {
 impl Bench<'_> {
     /// Renders and perceives a scene.
     pub fn perceive(&self, spec: &SceneSpec) -> Result<Perceived, EvalError> {
-        let scene = render_scene(spec, &self.render)?;
+        self.perceive_scene(render_scene(spec, &self.render)?, spec)
+    }
+
+    /// Renders and perceives `object` (its own frame) placed as `spec` says, for objects
+    /// that are not procedural instances (the scanned ones of `sim::ycb`).
+    pub fn perceive_object(
+        &self,
+        object: &SimObject,
+        spec: &SceneSpec,
+    ) -> Result<Perceived, EvalError> {
+        self.perceive_scene(render_object_scene(object, spec, &self.render)?, spec)
+    }
+
+    fn perceive_scene(&self, scene: Scene, spec: &SceneSpec) -> Result<Perceived, EvalError> {
         let class: &ClassDef = self
             .registry
             .class(&spec.class)
@@ -205,6 +218,29 @@ impl Bench<'_> {
         tasks: &[&str],
     ) -> Result<Trial, EvalError> {
         let perceived = self.perceive(spec)?;
+        self.run_perceived(perceived, spec, models, tasks)
+    }
+
+    /// [`Bench::run_trial`] on a given object (its own frame) instead of a procedural
+    /// instance: the same views, perception, planning and judging.
+    pub fn run_trial_on(
+        &self,
+        object: &SimObject,
+        spec: &SceneSpec,
+        models: &[ModelKind],
+        tasks: &[&str],
+    ) -> Result<Trial, EvalError> {
+        let perceived = self.perceive_object(object, spec)?;
+        self.run_perceived(perceived, spec, models, tasks)
+    }
+
+    fn run_perceived(
+        &self,
+        perceived: Perceived,
+        spec: &SceneSpec,
+        models: &[ModelKind],
+        tasks: &[&str],
+    ) -> Result<Trial, EvalError> {
         let object = &perceived.scene.object;
         let table = perceived
             .scene

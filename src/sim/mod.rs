@@ -13,15 +13,19 @@
 //! handle toward −x. Where each keypoint sits is written in the headers of `cup.rs` and
 //! `tools.rs`. Walls are at least 4 mm thick (a real spoon's 1–2 mm would not survive 2 mm
 //! voxels), which makes the steel spoons heavier (90–180 g) than real ones.
+//!
+//! [`ycb`] turns real scanned objects (the YCB scans) into the same [`SimObject`], so every
+//! renderer, judge and evaluation above also runs on real shapes.
 
 mod cup;
 mod render;
 mod scene;
 mod shapes;
 mod tools;
+pub mod ycb;
 
 pub use render::{camera_poses, camera_poses_at, render_frame, RenderConfig, VIEW_DISTANCE_M};
-pub use scene::{render_scene, Scene, SceneSpec};
+pub use scene::{render_object_scene, render_scene, Scene, SceneSpec};
 
 use crate::geometry::{Isometry3, MeshError, Point3, TriMesh, Vector3};
 use std::collections::BTreeMap;

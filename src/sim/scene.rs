@@ -71,6 +71,19 @@ const MAX_PIXELS: usize = 4096 * 4096;
 
 /// Builds and renders the scene of `spec`; deterministic for `spec.seed`.
 pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, SimError> {
+    let object = make_instance(&spec.class, spec.instance)?;
+    render_object_scene(&object, spec, config)
+}
+
+/// Renders `object` (given in its own frame: resting on z = 0) as the scene of `spec`
+/// would render its instance: scaled, turned by the yaw, seen from the four views with the
+/// spec's seed. `spec.class` and `spec.instance` are not used; a scanned object
+/// (`sim::ycb`) goes through here.
+pub fn render_object_scene(
+    object: &SimObject,
+    spec: &SceneSpec,
+    config: &RenderConfig,
+) -> Result<Scene, SimError> {
     if !(spec.scale.is_finite() && spec.scale >= SCALE_RANGE.0 && spec.scale <= SCALE_RANGE.1) {
         return Err(SimError::BadParameter(format!(
             "scale {} is outside [{}, {}]",
@@ -98,7 +111,7 @@ pub fn render_scene(spec: &SceneSpec, config: &RenderConfig) -> Result<Scene, Si
     }
     let table = Plane::table_z0();
     let world_from_object = Isometry3::rotation(Vector3::z() * spec.yaw_rad);
-    let object = make_instance(&spec.class, spec.instance)?.placed(&world_from_object, spec.scale);
+    let object = object.placed(&world_from_object, spec.scale);
     let (lo, hi) = object
         .mesh
         .bounds()
