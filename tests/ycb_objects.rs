@@ -9,7 +9,7 @@ use keygrasp::grasp::Gripper;
 use keygrasp::keypoints::ClassDef;
 use keygrasp::sim::ycb::{YcbCatalog, YcbObject, YCB_CATALOG_FILE};
 use keygrasp::sim::{render_object_scene, RenderConfig, SceneSpec};
-use parry3d_f64::query::PointQuery;
+use parry3d_f64::query::{PointQuery, Ray, RayCast};
 use std::path::{Path, PathBuf};
 
 const SCANS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ycb");
@@ -45,6 +45,20 @@ fn build_all() -> Vec<YcbObject> {
         .iter()
         .map(|e| catalog.build(&e.id, &dir).unwrap_or_else(|err| panic!("{}: {err}", e.id)))
         .collect()
+}
+
+/// How often the vertical ray up from `p` crosses the surface (odd: `p` is inside).
+fn crossings_up(mesh: &parry3d_f64::shape::TriMesh, p: &Point3) -> usize {
+    let mut origin = *p;
+    let mut count = 0;
+    while let Some(toi) = mesh.cast_local_ray(&Ray::new(origin, Vector3::z()), 1.0, false) {
+        count += 1;
+        origin += Vector3::z() * (toi + 1e-7);
+        if count > 1000 {
+            break;
+        }
+    }
+    count
 }
 
 #[test]
@@ -103,7 +117,11 @@ fn every_object_builds_with_its_real_mass_parts_and_keypoints_on_the_scan() {
         assert!((lo.x + hi.x).abs() < 1e-9 && (lo.y + hi.y).abs() < 1e-9);
         assert!(mass.centre_of_mass.z > 0.0 && mass.centre_of_mass.z < hi.z);
 
-        let surface = y.surface_mesh().to_parry().expect("parry mesh");
+        // the scan as loaded (welded, uncut), in the object frame
+        let scan = keygrasp::geometry::stl::read_stl(&Path::new(SCANS).join(format!("{}.stl", y.id)), 1e-7)
+            .expect("scan")
+            .transformed(&y.object_from_scan);
+        let surface = scan.to_parry().expect("parry mesh");
         for (name, p) in &o.keypoints {
             let projection = surface.project_local_point(p, true);
             let distance_m = (projection.point - p).norm();
@@ -117,7 +135,7 @@ fn every_object_builds_with_its_real_mass_parts_and_keypoints_on_the_scan() {
             }
             // on the surface, or inside within the part's thickness (a centre line); the
             // mug's scan has holes, so parry's inside test is not trusted there
-            let inside = projection.is_inside || distance_m < 0.005;
+            let inside = distance_m < 0.005 || crossings_up(&surface, p) % 2 == 1;
             assert!(inside, "{}: keypoint {name} is {:.1} mm outside the scan", y.id, distance_m * 1e3);
             assert!(distance_m < 0.015, "{}: keypoint {name} is {:.1} mm from the surface", y.id, distance_m * 1e3);
         }
