@@ -43,7 +43,11 @@ fn build_all() -> Vec<YcbObject> {
     catalog
         .objects
         .iter()
-        .map(|e| catalog.build(&e.id, &dir).unwrap_or_else(|err| panic!("{}: {err}", e.id)))
+        .map(|e| {
+            catalog
+                .build(&e.id, &dir)
+                .unwrap_or_else(|err| panic!("{}: {err}", e.id))
+        })
         .collect()
 }
 
@@ -73,7 +77,13 @@ fn the_catalogue_speaks_each_class_files_vocabulary() {
         given.sort();
         assert_eq!(given, wanted, "{}: keypoints", e.id);
         for rule in &e.parts {
-            assert!(def.parts.contains(&rule.name), "{}: part {} is not a {} part", e.id, rule.name, e.class);
+            assert!(
+                def.parts.contains(&rule.name),
+                "{}: part {} is not a {} part",
+                e.id,
+                rule.name,
+                e.class
+            );
         }
         assert!(e.mass_g > 0.0);
     }
@@ -93,18 +103,37 @@ fn every_object_builds_with_its_real_mass_parts_and_keypoints_on_the_scan() {
     for y in build_all() {
         let o = &y.object;
         let mass = o.mass_properties();
-        let expected = real_mass_g.iter().find(|(id, _)| *id == y.id).expect("known id").1;
-        assert!((mass.mass_kg * 1e3 - expected).abs() < 0.05, "{}: {} g", y.id, mass.mass_kg * 1e3);
+        let expected = real_mass_g
+            .iter()
+            .find(|(id, _)| *id == y.id)
+            .expect("known id")
+            .1;
+        assert!(
+            (mass.mass_kg * 1e3 - expected).abs() < 0.05,
+            "{}: {} g",
+            y.id,
+            mass.mass_kg * 1e3
+        );
         let material_sum: f64 = y.material_mass_kg.values().sum();
         assert!((material_sum * 1e3 - expected).abs() < 0.05);
-        assert!(y.material_mass_kg.values().all(|&m| m > 0.0), "{}: {:?}", y.id, y.material_mass_kg);
+        assert!(
+            y.material_mass_kg.values().all(|&m| m > 0.0),
+            "{}: {:?}",
+            y.id,
+            y.material_mass_kg
+        );
         for p in &o.parts {
             assert!(p.density_kg_m3 > 0.0 && p.density_kg_m3.is_finite());
             let area: f64 = (0..o.mesh.triangles.len())
                 .filter(|&t| o.part_name(t) == p.name && !y.cap_triangle[t])
                 .map(|t| o.mesh.triangle_area_m2(t))
                 .sum();
-            assert!(area > 1e-5, "{}: part {} has {area} m² of surface", y.id, p.name);
+            assert!(
+                area > 1e-5,
+                "{}: part {} has {area} m² of surface",
+                y.id,
+                p.name
+            );
         }
         let def = class_def(&o.class);
         for part in &def.parts {
@@ -118,26 +147,55 @@ fn every_object_builds_with_its_real_mass_parts_and_keypoints_on_the_scan() {
         assert!(mass.centre_of_mass.z > 0.0 && mass.centre_of_mass.z < hi.z);
 
         // the scan as loaded (welded, uncut), in the object frame
-        let scan = keygrasp::geometry::stl::read_stl(&Path::new(SCANS).join(format!("{}.stl", y.id)), 1e-7)
-            .expect("scan")
-            .transformed(&y.object_from_scan);
+        let scan = keygrasp::geometry::stl::read_stl(
+            &Path::new(SCANS).join(format!("{}.stl", y.id)),
+            1e-7,
+        )
+        .expect("scan")
+        .transformed(&y.object_from_scan);
         let surface = scan.to_parry().expect("parry mesh");
         for (name, p) in &o.keypoints {
             let projection = surface.project_local_point(p, true);
             let distance_m = (projection.point - p).norm();
             if o.class == "cup" && name == "top" {
                 // the centre of the opening: on the axis, level with the rim
-                let rim: Vec<&Point3> = o.mesh.vertices.iter().filter(|v| v.z > hi.z - 0.003).collect();
-                let centre = rim.iter().fold(Vector3::zeros(), |s, v| s + v.coords) / rim.len() as f64;
-                assert!((centre.xy() - p.coords.xy()).norm() < 0.004, "{}: top off the rim's centre", y.id);
-                assert!((p.z - hi.z).abs() < 0.003, "{}: top {} m, rim {} m", y.id, p.z, hi.z);
+                let rim: Vec<&Point3> = o
+                    .mesh
+                    .vertices
+                    .iter()
+                    .filter(|v| v.z > hi.z - 0.003)
+                    .collect();
+                let centre =
+                    rim.iter().fold(Vector3::zeros(), |s, v| s + v.coords) / rim.len() as f64;
+                assert!(
+                    (centre.xy() - p.coords.xy()).norm() < 0.004,
+                    "{}: top off the rim's centre",
+                    y.id
+                );
+                assert!(
+                    (p.z - hi.z).abs() < 0.003,
+                    "{}: top {} m, rim {} m",
+                    y.id,
+                    p.z,
+                    hi.z
+                );
                 continue;
             }
             // on the surface, or inside within the part's thickness (a centre line); the
             // mug's scan has holes, so parry's inside test is not trusted there
             let inside = distance_m < 0.005 || crossings_up(&surface, p) % 2 == 1;
-            assert!(inside, "{}: keypoint {name} is {:.1} mm outside the scan", y.id, distance_m * 1e3);
-            assert!(distance_m < 0.015, "{}: keypoint {name} is {:.1} mm from the surface", y.id, distance_m * 1e3);
+            assert!(
+                inside,
+                "{}: keypoint {name} is {:.1} mm outside the scan",
+                y.id,
+                distance_m * 1e3
+            );
+            assert!(
+                distance_m < 0.015,
+                "{}: keypoint {name} is {:.1} mm from the surface",
+                y.id,
+                distance_m * 1e3
+            );
         }
     }
 }
@@ -154,7 +212,11 @@ fn the_hammer_is_heavy_at_its_head_and_the_screwdrivers_at_their_handles() {
         match y.id.as_str() {
             // steel head: the centre of mass is well past the handle's middle
             "048_hammer" => {
-                assert!(along("handle_start", "handle_end") > 0.7, "{}", along("handle_start", "handle_end"));
+                assert!(
+                    along("handle_start", "handle_end") > 0.7,
+                    "{}",
+                    along("handle_start", "handle_end")
+                );
                 assert!(y.material_mass_kg["steel"] > y.material_mass_kg["wood"]);
             }
             "043_phillips_screwdriver" | "044_flat_screwdriver" => {
@@ -171,7 +233,9 @@ fn a_scanned_object_renders_and_a_grasp_on_it_is_judged() {
     let Some(dir) = scans() else {
         return;
     };
-    let y = catalog().build("043_phillips_screwdriver", &dir).expect("build");
+    let y = catalog()
+        .build("043_phillips_screwdriver", &dir)
+        .expect("build");
     let spec = SceneSpec {
         class: y.object.class.clone(),
         instance: y.object.instance,
@@ -187,14 +251,27 @@ fn a_scanned_object_renders_and_a_grasp_on_it_is_judged() {
     assert_eq!(scene.capture.frames.len(), 4);
     for f in &scene.capture.frames {
         let mask = f.mask.as_ref().expect("mask");
-        assert!(mask.object.iter().filter(|&&b| b).count() > 50, "the object is in every view");
+        assert!(
+            mask.object.iter().filter(|&&b| b).count() > 50,
+            "the object is in every view"
+        );
         assert_eq!(f.keypoints_2d.len(), 3);
     }
     // A top-down pinch across the handle at its middle holds; one closing on air does not.
-    let gripper = Gripper::load(&Path::new(MODELS).join("grippers/panda_hand.json")).expect("gripper");
-    let judge = Judge::new(&scene.object, &Plane::table_z0(), &gripper, JudgeConfig::default()).expect("judge");
+    let gripper =
+        Gripper::load(&Path::new(MODELS).join("grippers/panda_hand.json")).expect("gripper");
+    let judge = Judge::new(
+        &scene.object,
+        &Plane::table_z0(),
+        &gripper,
+        JudgeConfig::default(),
+    )
+    .expect("judge");
     assert!((judge.mass_kg() - 0.097).abs() < 1e-4);
-    let (a, b) = (scene.object.keypoints["handle_start"], scene.object.keypoints["handle_end"]);
+    let (a, b) = (
+        scene.object.keypoints["handle_start"],
+        scene.object.keypoints["handle_end"],
+    );
     let middle = Point3::from((a.coords + b.coords) * 0.5);
     let along = (b - a).normalize();
     // tcp: z = approach (down), y = closing (across the handle, level)
@@ -202,10 +279,71 @@ fn a_scanned_object_renders_and_a_grasp_on_it_is_judged() {
     let z_axis = -Vector3::z();
     let x_axis = y_axis.cross(&z_axis);
     let rotation = nalgebra::Rotation3::from_basis_unchecked(&[x_axis, y_axis, z_axis]);
-    let pose = |centre: Point3| Isometry3::from_parts(centre.coords.into(), nalgebra::UnitQuaternion::from_rotation_matrix(&rotation));
+    let pose = |centre: Point3| {
+        Isometry3::from_parts(
+            centre.coords.into(),
+            nalgebra::UnitQuaternion::from_rotation_matrix(&rotation),
+        )
+    };
     let verdict = judge.judge(&pose(middle), 0.06);
     assert_eq!(verdict.contacts.len(), 2, "{verdict:?}");
-    assert!(verdict.contacts.iter().all(|c| c.part == "handle"), "{:?}", verdict.contacts);
+    assert!(
+        verdict.contacts.iter().all(|c| c.part == "handle"),
+        "{:?}",
+        verdict.contacts
+    );
     let beside = middle + y_axis * 0.1;
     assert!(!judge.judge(&pose(beside), 0.06).holds());
+}
+
+#[test]
+fn render_scene_writes_a_ycb_capture_with_ground_truth_and_refuses_unknown_ids() {
+    let Some(dir) = scans() else {
+        return;
+    };
+    let out = tempfile::tempdir().expect("tempdir");
+    let capture_dir = out.path().join("mug");
+    let run = |id: &str| {
+        std::process::Command::new(env!("CARGO_BIN_EXE_keygrasp"))
+            .args([
+                "render-scene",
+                "--ycb",
+                id,
+                "--yaw-deg",
+                "40",
+                "--seed",
+                "3",
+            ])
+            .arg("--scans")
+            .arg(&dir)
+            .arg("--models")
+            .arg(MODELS)
+            .arg("--out")
+            .arg(&capture_dir)
+            .output()
+            .expect("keygrasp runs")
+    };
+    let ok = run("025_mug");
+    assert!(
+        ok.status.success(),
+        "{}",
+        String::from_utf8_lossy(&ok.stderr)
+    );
+    let capture = keygrasp::capture::Capture::load(&capture_dir).expect("capture loads");
+    assert_eq!(capture.object_class, "cup");
+    assert_eq!(capture.frames.len(), 4);
+    assert!(capture
+        .frames
+        .iter()
+        .all(|f| f.mask.is_some() && f.keypoints_2d.len() == 3));
+    let truth = capture.ground_truth.expect("ground truth");
+    assert_eq!(truth.keypoints.len(), 3);
+    let labels = truth.triangle_part.expect("part labels");
+    assert!(labels.iter().any(|l| l == "handle") && labels.iter().any(|l| l == "rim"));
+    assert!(capture_dir.join("surface.ply").exists());
+
+    let bad = run("999_nothing");
+    assert!(!bad.status.success());
+    let stderr = String::from_utf8_lossy(&bad.stderr);
+    assert!(stderr.contains("no YCB object \"999_nothing\""), "{stderr}");
 }

@@ -158,8 +158,7 @@ fn write_ycb_extras(
     out: &Path,
     parts_png: Option<&Path>,
 ) -> anyhow::Result<()> {
-    let world_from_object =
-        keygrasp::geometry::Isometry3::rotation(Vector3::z() * spec.yaw_rad);
+    let world_from_object = keygrasp::geometry::Isometry3::rotation(Vector3::z() * spec.yaw_rad);
     let surface = ycb
         .surface_mesh()
         .scaled(spec.scale)
@@ -228,7 +227,12 @@ fn draw_parts(ycb: &YcbObject, path: &Path) -> anyhow::Result<()> {
         .collect();
     println!("parts (0 dark → 1 pale): {}", legend.join(", "));
     for (name, p) in &object.keypoints {
-        println!("  keypoint {name}: ({:.1}, {:.1}, {:.1}) mm", p.x * 1e3, p.y * 1e3, p.z * 1e3);
+        println!(
+            "  keypoint {name}: ({:.1}, {:.1}, {:.1}) mm",
+            p.x * 1e3,
+            p.y * 1e3,
+            p.z * 1e3
+        );
     }
     Ok(())
 }

@@ -124,7 +124,10 @@ fn reason_key(message: &str) -> String {
             .split(',')
             .filter_map(|kv| {
                 let (k, v) = kv.split_once(':')?;
-                Some((k.trim().trim_matches('"').to_string(), v.trim().parse::<usize>().ok()?))
+                Some((
+                    k.trim().trim_matches('"').to_string(),
+                    v.trim().parse::<usize>().ok()?,
+                ))
             })
             .max_by_key(|(_, v)| *v);
         return match best {

@@ -12,8 +12,8 @@ mod mesh;
 pub mod neighbours;
 mod obb;
 pub mod ply;
-pub mod stl;
 mod pose;
+pub mod stl;
 mod surface;
 pub mod variation;
 

@@ -334,9 +334,15 @@ mod tests {
     #[test]
     fn truncated_and_miscounted_files_are_errors() {
         let bytes = stl_bytes(&cube());
-        assert!(matches!(parse_stl(&bytes[..40], 0.0), Err(StlError::Truncated(40))));
+        assert!(matches!(
+            parse_stl(&bytes[..40], 0.0),
+            Err(StlError::Truncated(40))
+        ));
         let err = parse_stl(&bytes[..bytes.len() - 10], 0.0).unwrap_err();
-        assert!(matches!(err, StlError::WrongLength { declared: 12, .. }), "{err}");
+        assert!(
+            matches!(err, StlError::WrongLength { declared: 12, .. }),
+            "{err}"
+        );
         let mut more = bytes.clone();
         more[80..84].copy_from_slice(&13u32.to_le_bytes());
         assert!(matches!(

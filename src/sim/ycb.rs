@@ -208,17 +208,22 @@ impl YcbEntry {
         if self.materials.is_empty() {
             return Err(bad(id, "at least one material is needed"));
         }
-        if self.cuts.windows(2).any(|w| w[0] >= w[1]) || self.cuts.iter().any(|c| !c.is_finite())
-        {
+        if self.cuts.windows(2).any(|w| w[0] >= w[1]) || self.cuts.iter().any(|c| !c.is_finite()) {
             return Err(bad(id, "cuts must be finite and increasing"));
         }
         for m in &self.materials {
             if !(m.nominal_density_kg_m3.is_finite() && m.nominal_density_kg_m3 > 0.0) {
-                return Err(bad(id, format!("material {} needs a positive density", m.name)));
+                return Err(bad(
+                    id,
+                    format!("material {} needs a positive density", m.name),
+                ));
             }
         }
         for rule in &self.parts {
-            let owners = self.materials.iter().filter(|m| m.parts.contains(&rule.name));
+            let owners = self
+                .materials
+                .iter()
+                .filter(|m| m.parts.contains(&rule.name));
             if owners.count() != 1 {
                 return Err(bad(
                     id,
@@ -251,14 +256,23 @@ impl YcbEntry {
         // Closed solids: the pieces between cuts, split into connected components.
         let mut pieces = vec![scan];
         if !self.cuts.is_empty() && !pieces[0].is_closed() {
-            return Err(bad(id, "the scan is not watertight, so it cannot be cut into materials"));
+            return Err(bad(
+                id,
+                "the scan is not watertight, so it cannot be cut into materials",
+            ));
         }
         for &t in &self.cuts {
             let mut next = Vec::new();
             for piece in pieces {
                 let plane_point = origin + span * t;
-                let straddles = piece.vertices.iter().any(|v| (v - plane_point).dot(&axis) > 0.0)
-                    && piece.vertices.iter().any(|v| (v - plane_point).dot(&axis) < 0.0);
+                let straddles = piece
+                    .vertices
+                    .iter()
+                    .any(|v| (v - plane_point).dot(&axis) > 0.0)
+                    && piece
+                        .vertices
+                        .iter()
+                        .any(|v| (v - plane_point).dot(&axis) < 0.0);
                 if !straddles {
                     next.push(piece);
                     continue;
@@ -289,9 +303,8 @@ impl YcbEntry {
                 let corners = solid.corners(t);
                 let cap = corners.iter().all(on_a_cut);
                 let mut normal = solid.triangle_normal(t);
-                let mut centroid = Point3::from(
-                    (corners[0].coords + corners[1].coords + corners[2].coords) / 3.0,
-                );
+                let mut centroid =
+                    Point3::from((corners[0].coords + corners[1].coords + corners[2].coords) / 3.0);
                 if cap {
                     // a cap is labelled as the solid just behind it
                     centroid -= normal * 1e-3;
@@ -300,12 +313,22 @@ impl YcbEntry {
                 let name = self
                     .label(&centroid, &normal, &origin, &axis, length_m)
                     .ok_or_else(|| {
-                        bad(id, format!("no part rule matches the triangle at {centroid:?}"))
+                        bad(
+                            id,
+                            format!("no part rule matches the triangle at {centroid:?}"),
+                        )
                     })?;
                 labels.push((name, cap));
             }
-            let owner = |name: &str| self.materials.iter().position(|m| m.parts.iter().any(|p| p == name));
-            let first = labels.first().and_then(|(n, _)| owner(n)).ok_or_else(|| bad(id, "an empty solid"))?;
+            let owner = |name: &str| {
+                self.materials
+                    .iter()
+                    .position(|m| m.parts.iter().any(|p| p == name))
+            };
+            let first = labels
+                .first()
+                .and_then(|(n, _)| owner(n))
+                .ok_or_else(|| bad(id, "an empty solid"))?;
             if let Some((stray, _)) = labels.iter().find(|(n, _)| owner(n) != Some(first)) {
                 return Err(bad(
                     id,
@@ -330,8 +353,19 @@ impl YcbEntry {
             }
             mesh.append(solid);
         }
-        if let Some((m, v)) = self.materials.iter().zip(&material_volume_m3).find(|(_, v)| !(**v > 0.0)) {
-            return Err(bad(id, format!("material {} has volume {v} m³ (no part of it, or an inside-out scan)", m.name)));
+        if let Some((m, v)) = self
+            .materials
+            .iter()
+            .zip(&material_volume_m3)
+            .find(|(_, v)| !(**v > 0.0))
+        {
+            return Err(bad(
+                id,
+                format!(
+                    "material {} has volume {v} m³ (no part of it, or an inside-out scan)",
+                    m.name
+                ),
+            ));
         }
         // The real mass, split in proportion to nominal density × volume.
         let nominal_kg: f64 = self
@@ -355,9 +389,7 @@ impl YcbEntry {
                 .map(|n| (n.clone(), self.keypoint(n)))
                 .collect(),
         };
-        let MassProperties {
-            centre_of_mass, ..
-        } = in_scan.mass_properties();
+        let MassProperties { centre_of_mass, .. } = in_scan.mass_properties();
         let (roll, pitch) = cut::resting_tilt(&in_scan.mesh.vertices, &centre_of_mass);
         let tilt = Isometry3::rotation(
             nalgebra::Rotation3::from_euler_angles(roll, pitch, 0.0).scaled_axis(),

@@ -147,7 +147,12 @@ fn ear_clip(
     outward: &Vector3,
 ) -> Result<Vec<[u32; 3]>, CutError> {
     let u = outward.cross(&Vector3::x());
-    let u = if u.norm() > 0.1 { u } else { outward.cross(&Vector3::y()) }.normalize();
+    let u = if u.norm() > 0.1 {
+        u
+    } else {
+        outward.cross(&Vector3::y())
+    }
+    .normalize();
     let v = outward.cross(&u);
     let flat: HashMap<u32, (f64, f64)> = ring
         .iter()
@@ -335,7 +340,11 @@ mod tests {
         let arm = |dx: f64| {
             let b = cuboid(0.02, 0.03, 0.08);
             TriMesh {
-                vertices: b.vertices.iter().map(|v| v + Vector3::new(dx, 0.0, 0.02)).collect(),
+                vertices: b
+                    .vertices
+                    .iter()
+                    .map(|v| v + Vector3::new(dx, 0.0, 0.02))
+                    .collect(),
                 triangles: b.triangles,
             }
         };
@@ -343,7 +352,11 @@ mod tests {
         u.append(&arm(0.08));
         let halves = cut(&u, &Point3::new(0.0, 0.0, 0.06), &Vector3::z()).unwrap();
         let [below, above] = &halves.meshes;
-        assert_eq!(components(below).len(), 3, "base and the two arm stumps are separate solids here");
+        assert_eq!(
+            components(below).len(),
+            3,
+            "base and the two arm stumps are separate solids here"
+        );
         let tops = components(above);
         assert_eq!(tops.len(), 2);
         for top in &tops {

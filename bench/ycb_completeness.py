@@ -1,0 +1,157 @@
+#!/usr/bin/env python3
+"""Completeness and accuracy on real scanned objects: keygrasp's reconstruction against Open3D's.
+
+For each YCB object (mug, hammer, both screwdrivers, knife, spoon, spatula) at several random
+yaws, `keygrasp render-scene --ycb` renders four noisy masked 1280x720 views on the table and
+writes `surface.ply`, the scan's own surface in the world frame. Then:
+
+- keygrasp: `keygrasp reconstruct --ply` fuses them; every point it writes counts;
+- Open3D 0.19: ScalableTSDFVolume integrates the SAME masked depth frames at the same voxel
+  size and truncation, and `extract_point_cloud` gives its points.
+
+completeness = mean distance from points sampled uniformly on the WHOLE true surface (seen or
+not) to the nearest reconstructed point; accuracy = mean distance from the reconstructed
+points to the true surface (to the nearest of a dense sample of it). Both in mm, lower is
+better. Open3D's points on the table plane (z < 0.5 mm) are dropped.
+
+Usage (creates its own venv in /tmp and installs open3d-cpu==0.19.0 there; Open3D needs
+Debian's libusb-1.0-0: `apt-get install -y libusb-1.0-0`):
+    python3 bench/ycb_completeness.py [--yaws 3] [--seed 0] [--profile release|dev]
+        [--binary target/release/keygrasp] [--objects 025_mug,048_hammer]
+"""
+
+import argparse
+import json
+import math
+import os
+import random
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from open3d_compare import OPEN3D, VENV, keygrasp_binary, load_frames  # noqa: E402
+
+OBJECTS = ["025_mug", "048_hammer", "043_phillips_screwdriver", "044_flat_screwdriver",
+           "032_knife", "031_spoon", "033_spatula"]
+TRUTH_SAMPLES = 50_000
+DENSE_TRUTH = 400_000
+
+
+def ensure_environment():
+    """Re-runs this script inside the venv that has Open3D, creating it if needed."""
+    if Path(sys.prefix) == VENV:
+        return
+    if subprocess.run(["sh", "-c", "ldconfig -p | grep -q libusb-1.0"]).returncode != 0:
+        sys.exit("Open3D needs Debian's libusb-1.0-0: apt-get install -y libusb-1.0-0")
+    python = VENV / "bin" / "python"
+    if not python.exists():
+        subprocess.run([sys.executable, "-m", "venv", str(VENV)], check=True)
+    if subprocess.run([str(python), "-c", "import open3d"], capture_output=True).returncode != 0:
+        subprocess.run([str(python), "-m", "pip", "install", "-q", OPEN3D], check=True)
+    os.execv(str(python), [str(python), __file__] + sys.argv[1:])
+
+
+def run(cmd):
+    out = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
+    if out.returncode != 0:
+        sys.exit(f"`{' '.join(map(str, cmd))}` failed:\n{out.stderr}")
+    return out.stdout
+
+
+def open3d_points(capture, voxel_m, trunc_m):
+    import numpy as np
+    import open3d as o3d
+
+    volume = o3d.pipelines.integration.ScalableTSDFVolume(
+        voxel_length=voxel_m, sdf_trunc=trunc_m,
+        color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor)
+    for rgbd, intrinsic, extrinsic in load_frames(capture):
+        volume.integrate(rgbd, intrinsic, extrinsic)
+    return np.asarray(volume.extract_point_cloud().points)
+
+
+def mean_nearest_mm(queries, targets):
+    import numpy as np
+    import open3d as o3d
+
+    if len(queries) == 0 or len(targets) == 0:
+        return float("nan")
+    cloud = lambda p: o3d.geometry.PointCloud(o3d.utility.Vector3dVector(p))  # noqa: E731
+    return 1000.0 * float(np.mean(cloud(queries).compute_point_cloud_distance(cloud(targets))))
+
+
+def table_free(points, min_z=0.0005):
+    """Drops reconstructed table points (both systems see only the masked object, but a
+    masked pixel at the object's foot can still carry table depth)."""
+    return points[points[:, 2] > min_z]
+
+
+def main():
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--yaws", type=int, default=3)
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--voxel-mm", type=float, default=2.0)
+    parser.add_argument("--truncation-mm", type=float, default=6.0)
+    parser.add_argument("--profile", choices=["release", "dev"], default="release")
+    parser.add_argument("--binary", type=Path)
+    parser.add_argument("--objects", default=",".join(OBJECTS))
+    args = parser.parse_args()
+    ensure_environment()
+    import numpy as np
+    import open3d as o3d
+
+    binary = args.binary if args.binary else keygrasp_binary(args.profile)
+    rng = random.Random(args.seed)
+    rows = []
+    with tempfile.TemporaryDirectory(prefix="kg-ycb-") as tmp:
+        for obj in args.objects.split(","):
+            for k in range(args.yaws):
+                yaw = rng.uniform(0.0, 360.0)
+                seed = rng.randrange(1 << 31)
+                capture = Path(tmp) / f"{obj}_{k}"
+                run([binary, "render-scene", "--ycb", obj, "--yaw-deg", f"{yaw:.2f}",
+                     "--seed", seed, "--out", capture])
+                ply = capture / "reconstruction.ply"
+                report = json.loads(run([binary, "reconstruct", "--capture", capture,
+                                         "--voxel-mm", args.voxel_mm, "--truncation-mm",
+                                         args.truncation_mm, "--ply", ply, "--json"]))
+                kg = o3d.io.read_point_cloud(str(ply))
+                kg_points = np.asarray(kg.points)
+                o3d_points_ = open3d_points(capture, args.voxel_mm / 1000,
+                                            args.truncation_mm / 1000)
+                truth = o3d.io.read_triangle_mesh(str(capture / "surface.ply"))
+                samples = np.asarray(truth.sample_points_uniformly(TRUTH_SAMPLES).points)
+                dense = np.asarray(truth.sample_points_uniformly(DENSE_TRUTH).points)
+                o3d_points_ = table_free(o3d_points_)
+                row = {
+                    "object": obj, "yaw_deg": yaw,
+                    "kg_completeness": mean_nearest_mm(samples, kg_points),
+                    "kg_accuracy": mean_nearest_mm(kg_points, dense),
+                    "o3d_completeness": mean_nearest_mm(samples, o3d_points_),
+                    "o3d_accuracy": mean_nearest_mm(o3d_points_, dense),
+                    "kg_points": len(kg_points), "o3d_points": len(o3d_points_),
+                    "kg_completed_points": report.get("completed_points"),
+                }
+                rows.append(row)
+                print(f"{obj} yaw {yaw:5.1f}: keygrasp {row['kg_completeness']:.2f} / "
+                      f"{row['kg_accuracy']:.2f} mm, Open3D {row['o3d_completeness']:.2f} / "
+                      f"{row['o3d_accuracy']:.2f} mm", file=sys.stderr)
+    load = os.getloadavg()
+    print(f"\nvoxel {args.voxel_mm} mm, truncation {args.truncation_mm} mm, {args.yaws} yaws per "
+          f"object (seed {args.seed}), four 1280x720 noisy masked views; Open3D {o3d.__version__}; "
+          f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores\n")
+    print("| object | completeness keygrasp (mm) | completeness Open3D (mm) | accuracy keygrasp (mm) "
+          "| accuracy Open3D (mm) | points keygrasp / Open3D |")
+    print("|---|---|---|---|---|---|")
+    for obj in args.objects.split(","):
+        mine = [r for r in rows if r["object"] == obj]
+        mean = lambda key: sum(r[key] for r in mine) / len(mine)  # noqa: E731
+        print(f"| {obj} | {mean('kg_completeness'):.2f} | {mean('o3d_completeness'):.2f} | "
+              f"{mean('kg_accuracy'):.2f} | {mean('o3d_accuracy'):.2f} | "
+              f"{mean('kg_points'):.0f} / {mean('o3d_points'):.0f} |")
+
+
+if __name__ == "__main__":
+    main()
