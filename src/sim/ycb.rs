@@ -357,7 +357,7 @@ impl YcbEntry {
             .materials
             .iter()
             .zip(&material_volume_m3)
-            .find(|(_, v)| !(**v > 0.0))
+            .find(|(_, v)| !v.is_finite() || **v <= 0.0)
         {
             return Err(bad(
                 id,
