@@ -43,7 +43,7 @@ fn hammer_density(p: &Point3) -> f64 {
     }
 }
 
-fn scene(mesh: &TriMesh, points: usize) -> (Surface, PlanningScene) {
+fn indexed(mesh: &TriMesh, points: usize) -> (Surface, PlanningScene) {
     let surface = sampled_surface(mesh, points, 0.0005, 1);
     let scene = PlanningScene::new(&surface, mesh, &Plane::table_z0()).unwrap();
     (surface, scene)
@@ -51,7 +51,7 @@ fn scene(mesh: &TriMesh, points: usize) -> (Surface, PlanningScene) {
 
 #[test]
 fn p4_ranks_a_hammer_grasp_near_its_centre_of_mass_above_one_at_the_handle_end() {
-    let (_, mut scene) = scene(&hammer(), 4000);
+    let (_, mut scene) = indexed(&hammer(), 4000);
     scene.set_densities(hammer_density);
     let mass = *scene.mass().unwrap();
     assert_eq!(mass.source, DensitySource::ClassParts);
@@ -80,7 +80,7 @@ fn p4_ranks_a_hammer_grasp_near_its_centre_of_mass_above_one_at_the_handle_end()
     assert!(near_centre > 0.3, "near the centre of mass P4 = {near_centre}");
     assert_eq!(handle_end, 0.0, "at the handle end the head turns in the hand");
     // Uniform density moves the centre of mass towards the handle: the mass matters.
-    let (_, uniform) = scene(&hammer(), 4000);
+    let (_, uniform) = indexed(&hammer(), 4000);
     assert_eq!(uniform.mass().unwrap().source, DensitySource::Uniform);
     assert!(uniform.mass().unwrap().centre_of_mass.x < mass.centre_of_mass.x - 0.05);
 }
@@ -97,7 +97,7 @@ fn plan_on(
 #[test]
 fn planned_hammer_grasps_hold_and_the_handle_end_alone_is_refused_naming_p4() {
     let mesh = hammer();
-    let (surface, mut scene) = scene(&mesh, 4000);
+    let (surface, mut scene) = indexed(&mesh, 4000);
     scene.set_densities(hammer_density);
     // The paper's baseline reports P4 but ignores it: some of its grasps cannot hold the
     // head. The baseline with P4 returns only grasps whose pads hold it, or says why not.
@@ -137,7 +137,7 @@ fn planned_hammer_grasps_hold_and_the_handle_end_alone_is_refused_naming_p4() {
 #[test]
 fn a_task_plan_below_the_p3_floor_is_a_refusal_with_the_best_grasp_apart() {
     let mesh = box_on_table([0.05, 0.05, 0.08], [0.1, 0.0]);
-    let (surface, scene) = scene(&mesh, 3000);
+    let (surface, scene) = indexed(&mesh, 3000);
     let scores = vec![0.1; surface.len()];
     let out = plan_on(&surface, &scene, Some(&scores), &PlannerConfig::default());
     assert!(out.grasps.is_empty());
@@ -165,7 +165,7 @@ fn a_task_plan_below_the_p3_floor_is_a_refusal_with_the_best_grasp_apart() {
 fn a_flat_knife_like_bar_on_the_table_gets_a_pinch_near_the_table() {
     // 200 × 18 × 4 mm: lower than the pad's corner rays reach at the deepest hand pose.
     let mesh = box_on_table([0.2, 0.018, 0.004], [0.1, 0.0]);
-    let (surface, scene) = scene(&mesh, 3000);
+    let (surface, scene) = indexed(&mesh, 3000);
     let config = PlannerConfig {
         baseline: true,
         ..PlannerConfig::default()
