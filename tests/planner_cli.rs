@@ -51,7 +51,26 @@ fn plan_command_prints_the_issue_4_object_and_rejects_bad_input() {
     assert!(ok, "{stderr}");
     let v: serde_json::Value = serde_json::from_str(&stdout).unwrap();
     let keys: Vec<&str> = v.as_object().unwrap().keys().map(String::as_str).collect();
-    assert_eq!(keys, ["dropped", "grasps", "timings_ms"]);
+    assert_eq!(
+        keys,
+        [
+            "dropped",
+            "found",
+            "grasps",
+            "mass",
+            "not_task_suitable",
+            "refusal",
+            "timings_ms"
+        ]
+    );
+    // Either task grasps, or an explicit refusal saying why; never both.
+    let found = v["found"].as_bool().unwrap();
+    assert_eq!(found, !v["grasps"].as_array().unwrap().is_empty());
+    assert_eq!(found, v["refusal"].is_null(), "{stdout}");
+    // The cup's class file gives its ceramic density: a mug of a few hundred grams.
+    assert_eq!(v["mass"]["source"], "class_parts");
+    let kg = v["mass"]["mass_kg"].as_f64().unwrap();
+    assert!(kg > 0.1 && kg < 1.0, "{kg} kg");
     let dropped: u64 = v["dropped"]
         .as_object()
         .unwrap()

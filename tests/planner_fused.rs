@@ -78,6 +78,9 @@ fn landing_parts(class: &str, model: ModelKind, seed: u64) -> Vec<Option<Vec<Str
     trials(class, model, seed, 3, &[])
         .iter()
         .map(|trial| {
+            if let Some(why) = &trial.models[0].planning_failure {
+                eprintln!("{class} instance {}: {why}", trial.instance);
+            }
             trial.models[0]
                 .verdict
                 .as_ref()

@@ -4,8 +4,8 @@
 use keygrasp::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use keygrasp::grasp::analytic::{box_on_table, sampled_surface};
 use keygrasp::grasp::{
-    p4_hold, plan_in_scene, ArmReach, DensitySource, Gripper, PadGrip, PlanOutput,
-    PlanOutputJson, PlannerConfig, PlanningScene, RefusalReason,
+    p4_hold, plan_in_scene, ArmReach, DensitySource, Gripper, PadGrip, PlanOutput, PlanOutputJson,
+    PlannerConfig, PlanningScene, RefusalReason,
 };
 
 /// Reaches any pose within 0.85 m of its base whose approach points downward.
@@ -77,8 +77,14 @@ fn p4_ranks_a_hammer_grasp_near_its_centre_of_mass_above_one_at_the_handle_end()
     // The pad's edge 1 mm short of the head.
     let near_centre = across_handle(0.088);
     let handle_end = across_handle(-0.13);
-    assert!(near_centre > 0.3, "near the centre of mass P4 = {near_centre}");
-    assert_eq!(handle_end, 0.0, "at the handle end the head turns in the hand");
+    assert!(
+        near_centre > 0.3,
+        "near the centre of mass P4 = {near_centre}"
+    );
+    assert_eq!(
+        handle_end, 0.0,
+        "at the handle end the head turns in the hand"
+    );
     // Uniform density moves the centre of mass towards the handle: the mass matters.
     let (_, uniform) = indexed(&hammer(), 4000);
     assert_eq!(uniform.mass().unwrap().source, DensitySource::Uniform);
@@ -127,9 +133,18 @@ fn planned_hammer_grasps_hold_and_the_handle_end_alone_is_refused_naming_p4() {
         .map(|p| if p.x < -0.11 { 1.0 } else { 0.0 })
         .collect();
     let out = plan_on(&surface, &scene, Some(&scores), &PlannerConfig::default());
-    assert!(out.grasps.is_empty(), "{:?}", out.grasps.first().map(|g| g.score));
+    assert!(
+        out.grasps.is_empty(),
+        "{:?}",
+        out.grasps.first().map(|g| g.score)
+    );
     let refusal = out.refusal.expect("a refusal");
-    assert_eq!(refusal.reason, RefusalReason::P4CannotHold, "{}", refusal.message);
+    assert_eq!(
+        refusal.reason,
+        RefusalReason::P4CannotHold,
+        "{}",
+        refusal.message
+    );
     assert!(out.dropped["p4_cannot_hold"] > 0);
     assert!(refusal.message.contains("P4"), "{}", refusal.message);
 }
@@ -144,7 +159,10 @@ fn a_task_plan_below_the_p3_floor_is_a_refusal_with_the_best_grasp_apart() {
     let refusal = out.refusal.clone().expect("a refusal");
     assert_eq!(refusal.reason, RefusalReason::P3BelowFloor);
     assert!(refusal.message.contains("0.100"), "{}", refusal.message);
-    let apart = out.not_task_suitable.as_ref().expect("the best grasp apart");
+    let apart = out
+        .not_task_suitable
+        .as_ref()
+        .expect("the best grasp apart");
     assert!((apart.score.p3 - 0.1).abs() < 1e-9);
     assert!(out.dropped["p3_below_floor"] > 0);
     let json = serde_json::to_value(PlanOutputJson::from(&out)).unwrap();

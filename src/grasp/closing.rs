@@ -132,15 +132,15 @@ fn pad_hit(
     pad_y_m: f64,
     dir_tcp: &Vector3,
     max_m: f64,
-    gripper: &Gripper,
+    rays: &[(f64, f64)],
 ) -> Result<(f64, Point3, bool, Vector3), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
     // A ray touching later than the earliest touch so far plus the compliance can neither
     // stop the finger nor join its patch, so each ray is cast only that far: the same
     // answer as casting every ray its whole travel, for less BVH traversal.
     let mut limit_m = max_m;
-    let mut hits: Vec<(Point3, Hit)> = Vec::with_capacity(gripper.pad_ray_offsets().len());
-    for (dx, dz) in gripper.pad_ray_offsets() {
+    let mut hits: Vec<(Point3, Hit)> = Vec::with_capacity(rays.len());
+    for &(dx, dz) in rays {
         let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
         if let Some(hit) = first_hit(mesh, &origin, &dir, limit_m) {
             limit_m = limit_m.min(hit.toi_m + PAD_COMPLIANCE_M);
@@ -177,12 +177,45 @@ fn pad_hit(
 /// Closes both pads from the full opening at `world_from_tcp` until they touch `mesh`, and
 /// re-centres the TCP between them. `clearance_m` is the approach gap left on each side in
 /// the opening before closing; at least `min_clearance_m` must fit in the opening range.
+///
+/// The pads' five rays close first. Only where a finger finds nothing with them is the
+/// closing repeated with the fingertip's ray added: a part lying flat, lower than the
+/// corner rays, is then pinched at the fingertips, and every other grasp is closed as before.
 pub fn close_fingers(
     world_from_tcp: &Isometry3,
     mesh: &ClosingMesh,
     gripper: &Gripper,
     clearance_m: f64,
     min_clearance_m: f64,
+) -> Result<ClosedGrasp, CloseFailure> {
+    let pad = gripper.pad_ray_offsets();
+    match close_with(
+        world_from_tcp,
+        mesh,
+        gripper,
+        clearance_m,
+        min_clearance_m,
+        &pad,
+    ) {
+        Err(CloseFailure::NoContact) => close_with(
+            world_from_tcp,
+            mesh,
+            gripper,
+            clearance_m,
+            min_clearance_m,
+            &gripper.fingertip_ray_offsets(),
+        ),
+        other => other,
+    }
+}
+
+fn close_with(
+    world_from_tcp: &Isometry3,
+    mesh: &ClosingMesh,
+    gripper: &Gripper,
+    clearance_m: f64,
+    min_clearance_m: f64,
+    rays: &[(f64, f64)],
 ) -> Result<ClosedGrasp, CloseFailure> {
     let full_m = gripper.opening_max_m;
     let (t_plus, c_plus, seen_plus, n_plus) = pad_hit(
@@ -191,7 +224,7 @@ pub fn close_fingers(
         full_m / 2.0,
         &-Vector3::y(),
         full_m,
-        gripper,
+        rays,
     )?;
     let (t_minus, c_minus, seen_minus, n_minus) = pad_hit(
         mesh,
@@ -199,7 +232,7 @@ pub fn close_fingers(
         -full_m / 2.0,
         &Vector3::y(),
         full_m - t_plus - MIN_CONTACT_GAP_M,
-        gripper,
+        rays,
     )?;
     let contact_width_m = full_m - t_plus - t_minus;
     if contact_width_m < gripper.opening_min_m {

@@ -149,7 +149,11 @@ impl PlannerConfig {
         } else {
             weights
         };
-        Ok(weights.with_p4(if self.p4_active() { self.p4_weight } else { 0.0 }))
+        Ok(weights.with_p4(if self.p4_active() {
+            self.p4_weight
+        } else {
+            0.0
+        }))
     }
 
     /// True when P4 weighs in and drops grasps that cannot hold: task-guided plans, and the

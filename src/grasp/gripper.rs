@@ -172,15 +172,20 @@ impl Gripper {
         Ok(())
     }
 
-    /// Pad sample offsets (x, z) in the TCP frame used for the closing rays: the centre,
+    /// Pad sample offsets (x, z) in the TCP frame used for the closing rays: the centre and
     /// four points at 80 % of the half extents, so an edge of the pad that meets the surface
-    /// first is noticed, and one on the fingertip's line ([`Gripper::fingertip_line_z_m`]),
-    /// so a part lower than the corner rays (a knife lying flat) is touched at all.
-    pub(crate) fn pad_ray_offsets(&self) -> [(f64, f64); 6] {
+    /// first is noticed.
+    pub(crate) fn pad_ray_offsets(&self) -> [(f64, f64); 5] {
         let hx = 0.4 * self.pad.width_m;
         let hz = 0.4 * self.pad.height_m;
-        let tip = self.fingertip_line_z_m();
-        [(0.0, 0.0), (hx, hz), (-hx, hz), (hx, -hz), (-hx, -hz), (0.0, tip)]
+        [(0.0, 0.0), (hx, hz), (-hx, hz), (hx, -hz), (-hx, -hz)]
+    }
+
+    /// The pad's rays and one more on the fingertip's line ([`Gripper::fingertip_line_z_m`]):
+    /// a part lower than the corner rays (a knife lying flat) is touched at all.
+    pub(crate) fn fingertip_ray_offsets(&self) -> [(f64, f64); 6] {
+        let [a, b, c, d, e] = self.pad_ray_offsets();
+        [a, b, c, d, e, (0.0, self.fingertip_line_z_m())]
     }
 
     /// TCP z of the lowest line of the pad that can press on a surface: 0.5 mm inside the

@@ -313,7 +313,11 @@ mod tests {
         )
         .unwrap();
         let expected = (10.0 * 0.05 - 0.05) / 11.0;
-        assert!((m.centre_of_mass.x - expected).abs() < 2e-3, "{}", m.centre_of_mass);
+        assert!(
+            (m.centre_of_mass.x - expected).abs() < 2e-3,
+            "{}",
+            m.centre_of_mass
+        );
     }
 
     #[test]
@@ -329,7 +333,10 @@ mod tests {
         let g = 1.5 * 9.81;
         // Centred 100 g: only the weight's tangential share, 0.74 N of 35 N available.
         let centred = p4_hold(&a, &b, &mass(0.0, 0.1), &down, g, &GRIP);
-        assert!((centred - (1.0 - 0.1 * g / 2.0 / 35.0)).abs() < 1e-9, "{centred}");
+        assert!(
+            (centred - (1.0 - 0.1 * g / 2.0 / 35.0)).abs() < 1e-9,
+            "{centred}"
+        );
         // 500 g held 10 cm off its centre: 0.74 N·m of torsion against 0.19 N·m.
         assert_eq!(p4_hold(&a, &b, &mass(0.1, 0.5), &down, g, &GRIP), 0.0);
         let near = p4_hold(&a, &b, &mass(0.01, 0.5), &down, g, &GRIP);

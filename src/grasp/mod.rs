@@ -24,8 +24,8 @@
 //!   contact along the push), weighted by 1/c_i; a strip too thin to fix a plane (a 6 mm
 //!   shaft) takes the 1/c_i-weighted mean normal of its points. A single pSDF normal is tens
 //!   of degrees noisy where the views were grazing.
-//! - **The fingertip ray.** Each pad casts a closing ray along its fingertip's line as well as
-//!   its centre and corners, so a knife, spatula or spoon handle lying flat, lower than the
+//! - **The fingertip ray.** Where a finger's centre and corner rays find nothing, the pads
+//!   close again with a ray along the fingertip's line as well, so a knife, spatula or spoon handle lying flat, lower than the
 //!   corner rays reach at the deepest pose the table allows, is pinched from above with the
 //!   fingertips within a few millimetres of the table (the gripper file's finger box and pad
 //!   give the line).
@@ -74,7 +74,9 @@ mod hand;
 mod json;
 mod mass;
 mod optimise;
+mod patch;
 mod planner;
+mod refusal;
 mod sampling;
 mod scene;
 mod support;

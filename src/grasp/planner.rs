@@ -8,9 +8,11 @@ use super::gripper::Gripper;
 use super::hand::HandGeometry;
 use super::mass::{p4_hold, MassEstimate, PadGrip};
 use super::optimise::optimise;
+use super::patch::patch_normal;
+use super::refusal::refusal;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
-use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Refusal, RefusalReason, Score};
+use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -108,20 +110,6 @@ const PAD_FOOTPRINT: f64 = 0.25;
 /// Points whose normal is within 60° of facing the pad count towards its normal; the
 /// side faces of a small part (a handle's edges, at 90°) are left out.
 const FACING_COS: f64 = 0.5;
-
-/// Surface points within this distance of a contact along the push are under the pad: the
-/// pad's 1 mm compliance and the noise of the recovered surface, metres.
-const PATCH_DEPTH_M: f64 = 0.0025;
-
-/// Fewest points under a pad for a fitted normal.
-const PATCH_MIN_POINTS: usize = 5;
-
-/// Standard deviation of the patch's second principal axis below which the patch is a strip
-/// and its plane is not fitted, metres.
-const PATCH_MIN_SPREAD_M: f64 = 0.0015;
-
-/// Floor of c_i in the patch weights 1/c_i, metres.
-const MIN_SIGMA_M: f64 = 1e-4;
 
 /// A contact on a wall of the table completion counts when observed surface lies within
 /// this distance of it: the wall's top band, right under a seen lower rim, metres. On the
@@ -241,61 +229,16 @@ impl Context<'_> {
             .try_normalize(1e-9)
     }
 
-    /// The normal of the surface under the whole pad at `contact`: a plane fitted to the
-    /// recovered points inside the pad's footprint (its width along the TCP's x, its height
-    /// along z) within [`PATCH_DEPTH_M`] of the contact along the push, weighted by 1/c_i so
-    /// that well-observed points decide, oriented against the push. Where the patch is a
-    /// strip too thin to fix a plane (a 6 mm shaft), the weighted mean normal of its points.
-    /// `None` when fewer than [`PATCH_MIN_POINTS`] points face the pad.
+    /// The normal of the surface under the whole pad at `contact` ([`patch_normal`]).
     fn patch_normal(&self, contact: &Point3, push: &Vector3, tcp: &Isometry3) -> Option<Vector3> {
-        let pad = &self.gripper.pad;
-        let x = tcp.rotation * Vector3::x();
-        let z = tcp.rotation * Vector3::z();
-        let reach_m = 0.5 * pad.width_m.hypot(pad.height_m) + PATCH_DEPTH_M;
-        let mut weight_sum = 0.0;
-        let mut centroid = Vector3::zeros();
-        let mut mean_normal = Vector3::zeros();
-        let mut members = Vec::new();
-        for (j, _) in self.scene.index.within(contact, reach_m) {
-            let d = self.surface.points[j] - contact;
-            let n = self.surface.normals[j];
-            if d.dot(&x).abs() > pad.width_m / 2.0
-                || d.dot(&z).abs() > pad.height_m / 2.0
-                || d.dot(push).abs() > PATCH_DEPTH_M
-                || n.dot(push) >= -FACING_COS
-            {
-                continue;
-            }
-            let w = 1.0 / self.surface.uncertainty_m[j].max(MIN_SIGMA_M);
-            weight_sum += w;
-            centroid += d * w;
-            mean_normal += n * w;
-            members.push((d, w));
-        }
-        if members.len() < PATCH_MIN_POINTS {
-            return None;
-        }
-        centroid /= weight_sum;
-        let mut covariance = nalgebra::Matrix3::zeros();
-        for (d, w) in &members {
-            let r = d - centroid;
-            covariance += r * r.transpose() * (*w / weight_sum);
-        }
-        let eigen = covariance.symmetric_eigen();
-        let mut order = [0usize, 1, 2];
-        order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
-        let spread_m2 = eigen.eigenvalues[order[1]];
-        let fitted = if spread_m2 >= PATCH_MIN_SPREAD_M * PATCH_MIN_SPREAD_M {
-            let n: Vector3 = eigen.eigenvectors.column(order[0]).clone_owned();
-            if n.dot(push) > 0.0 {
-                -n
-            } else {
-                n
-            }
-        } else {
-            mean_normal
-        };
-        fitted.try_normalize(1e-9)
+        patch_normal(
+            &self.scene.index,
+            self.surface,
+            &self.gripper.pad,
+            contact,
+            push,
+            tcp,
+        )
     }
 
     /// Radius of the patch a pad feels, metres.
@@ -611,48 +554,6 @@ pub fn plan_in_scene(
         dropped,
         timings_ms,
     })
-}
-
-/// Why nothing is returned: P3 below the floor when grasps were found, P4 when it dropped
-/// candidates that had passed every earlier check, else no candidate at all.
-fn refusal(
-    dropped: &BTreeMap<String, usize>,
-    best_below_floor: Option<&Grasp>,
-    config: &PlannerConfig,
-    task_plan: bool,
-) -> Refusal {
-    let what = if task_plan { "task-suitable grasp" } else { "grasp" };
-    let counts = dropped
-        .iter()
-        .map(|(k, v)| format!("{k}: {v}"))
-        .collect::<Vec<_>>()
-        .join(", ");
-    if let Some(best) = best_below_floor {
-        return Refusal {
-            reason: RefusalReason::P3BelowFloor,
-            message: format!(
-                "no {what} found: the best grasp has P3 = {:.3}, below the floor {:.2} (dropped: {counts})",
-                best.score.p3, config.p3_floor
-            ),
-        };
-    }
-    let cannot_hold = dropped
-        .get(DropReason::CannotHold.key())
-        .copied()
-        .unwrap_or(0);
-    if cannot_hold > 0 {
-        Refusal {
-            reason: RefusalReason::P4CannotHold,
-            message: format!(
-                "no {what} found: at {cannot_hold} candidates inside the friction cone the pads cannot hold the object's weight (P4 = 0) (dropped: {counts})"
-            ),
-        }
-    } else {
-        Refusal {
-            reason: RefusalReason::NoCandidate,
-            message: format!("no {what} found: every candidate failed a check (dropped: {counts})"),
-        }
-    }
 }
 
 fn ms(since: Instant) -> f64 {

@@ -5,7 +5,9 @@
 //! session that plans several tasks on one perception, or an evaluation that plans every
 //! model on one capture, builds it once.
 
-use super::mass::{volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3};
+use super::mass::{
+    volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
+};
 use super::support::ClosingMesh;
 use super::GraspError;
 use crate::geometry::neighbours::PointIndex;
@@ -43,11 +45,8 @@ impl PlanningScene {
         );
         let closing = closing?;
         let volume = volume_samples(&closing, table);
-        let mass = MassEstimate::from_samples(
-            &volume,
-            |_| UNIFORM_DENSITY_KG_M3,
-            DensitySource::Uniform,
-        );
+        let mass =
+            MassEstimate::from_samples(&volume, |_| UNIFORM_DENSITY_KG_M3, DensitySource::Uniform);
         // Vertices, triangles and ~2 BVH nodes per triangle (64 B each), and the kd-tree.
         let triangles = closing
             .parts()

@@ -102,14 +102,26 @@ mod tests {
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
         d.link_parts.pop();
-        assert!(class.validate().unwrap_err().to_string().contains("2 links"));
+        assert!(class
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("2 links"));
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
         d.part_kg_m3.insert("head".into(), -1.0);
-        assert!(class.validate().unwrap_err().to_string().contains("density -1"));
+        assert!(class
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("density -1"));
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
         d.link_parts[0] = "claw".into();
-        assert!(class.validate().unwrap_err().to_string().contains("\"claw\""));
+        assert!(class
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("\"claw\""));
     }
 }
