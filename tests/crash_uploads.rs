@@ -178,8 +178,17 @@ async fn acknowledged_uploads_survive_kill_9_and_the_index_follows_the_files() {
     let acknowledged = acknowledged.lock().unwrap().clone();
     check_restarted(&server, &models, &acknowledged).await;
     let present = stored_ids(&models).intersection(&acknowledged).count();
+    // What the restarts had to put right (from the servers' logs).
+    let (mut refits, mut temps) = (0, 0);
+    for entry in std::fs::read_dir(log.path()).unwrap() {
+        let text = std::fs::read_to_string(entry.unwrap().path()).unwrap_or_default();
+        refits += text.matches("it lagged its exemplar files").count();
+        temps += text.matches("removed a stale temporary file").count();
+    }
     println!(
-        "crash test: {ROUNDS} kill -9 rounds, {attempted} uploads sent, {} acknowledged, {present} present after restart",
+        "crash test: {ROUNDS} kill -9 rounds, {attempted} uploads sent, {} acknowledged, \
+         {present} present after restart; restarts refitted {refits} lagging model(s) and \
+         removed {temps} stale temporary file(s)",
         acknowledged.len()
     );
     assert!(

@@ -23,6 +23,21 @@ struct Selector {
 }
 
 const KEYWORDS: [&str; 6] = ["and", "or", "unless", "bool", "offset", "atan2"];
+/// Aggregation operators: they may be followed by `by (...)` before their parenthesis.
+const AGGREGATIONS: [&str; 12] = [
+    "sum",
+    "min",
+    "max",
+    "avg",
+    "group",
+    "stddev",
+    "stdvar",
+    "count",
+    "count_values",
+    "bottomk",
+    "topk",
+    "quantile",
+];
 const GROUPING: [&str; 6] = [
     "by",
     "without",
@@ -115,8 +130,10 @@ fn selectors(expr: &str) -> Vec<Selector> {
                     }
                     i += 1;
                 }
-            } else if next < chars.len() && chars[next] == '(' {
-                // A function call.
+            } else if AGGREGATIONS.contains(&word.as_str())
+                || (next < chars.len() && chars[next] == '(')
+            {
+                // An aggregation or a function call.
             } else if !KEYWORDS.contains(&word.as_str()) {
                 out.push(Selector {
                     metric: word,
