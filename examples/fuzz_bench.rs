@@ -52,7 +52,10 @@ fn main() {
     let proto = ProtoSeed::new();
     type Target<'a> = (&'a str, Box<dyn Fn(&mut rand_chacha::ChaCha8Rng) + 'a>);
     let targets: Vec<Target> = vec![
-        ("capture_json_bytes", Box::new(|r| seeds.capture_json_bytes(&ops(r)))),
+        (
+            "capture_json_bytes",
+            Box::new(|r| seeds.capture_json_bytes(&ops(r))),
+        ),
         (
             "capture_json_numbers",
             Box::new(|r| {
@@ -62,14 +65,20 @@ fn main() {
                 seeds.capture_json_numbers(&picks)
             }),
         ),
-        ("ply", Box::new(|r| seeds.ply(r.random_range(0..2), &ops(r)))),
+        (
+            "ply",
+            Box::new(|r| seeds.ply(r.random_range(0..2), &ops(r))),
+        ),
         (
             "png",
             Box::new(|r| seeds.png(r.random_range(0..3), &ops(r), r.random())),
         ),
         ("proto_frame", Box::new(|r| proto.frame(&ops(r)))),
     ];
-    println!("{:<22} {:>10} {:>7} {:>9} {:>12}", "target", "inputs", "panics", "seconds", "inputs/s");
+    println!(
+        "{:<22} {:>10} {:>7} {:>9} {:>12}",
+        "target", "inputs", "panics", "seconds", "inputs/s"
+    );
     let mut total_panics = 0;
     for (name, run) in &targets {
         if only.as_deref().is_some_and(|o| o != *name) {

@@ -37,7 +37,10 @@ fn parse_args() -> anyhow::Result<Options> {
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
-        let mut value = || args.next().ok_or_else(|| anyhow::anyhow!("{flag} needs a value"));
+        let mut value = || {
+            args.next()
+                .ok_or_else(|| anyhow::anyhow!("{flag} needs a value"))
+        };
         match flag.as_str() {
             "--clients" => o.clients = value()?.parse()?,
             "--minutes" => o.minutes = value()?.parse()?,
@@ -47,7 +50,10 @@ fn parse_args() -> anyhow::Result<Options> {
             other => anyhow::bail!("unknown flag {other}"),
         }
     }
-    anyhow::ensure!(o.clients > 0 && o.minutes > 0.0 && o.rate_per_client > 0.0, "clients, minutes and rate must be positive");
+    anyhow::ensure!(
+        o.clients > 0 && o.minutes > 0.0 && o.rate_per_client > 0.0,
+        "clients, minutes and rate must be positive"
+    );
     Ok(o)
 }
 
@@ -69,7 +75,9 @@ fn slope(samples: &[(f64, f64)]) -> f64 {
     if samples.len() < 2 {
         return f64::NAN;
     }
-    let (mt, my) = samples.iter().fold((0.0, 0.0), |(a, b), (t, y)| (a + t / n, b + y / n));
+    let (mt, my) = samples
+        .iter()
+        .fold((0.0, 0.0), |(a, b), (t, y)| (a + t / n, b + y / n));
     let (num, den) = samples.iter().fold((0.0, 0.0), |(a, b), (t, y)| {
         (a + (t - mt) * (y - my), b + (t - mt) * (t - mt))
     });
@@ -89,13 +97,19 @@ async fn one_session(
     frames: &[pb::Frame],
 ) -> anyhow::Result<()> {
     let id = client
-        .open_session(pb::OpenSessionRequest { object_class: "cup".into(), ..Default::default() })
+        .open_session(pb::OpenSessionRequest {
+            object_class: "cup".into(),
+            ..Default::default()
+        })
         .await?
         .into_inner()
         .session_id;
     let stream: Vec<_> = frames
         .iter()
-        .map(|f| pb::StreamFramesRequest { session_id: id.clone(), frame: Some(f.clone()) })
+        .map(|f| pb::StreamFramesRequest {
+            session_id: id.clone(),
+            frame: Some(f.clone()),
+        })
         .collect();
     client.stream_frames(tokio_stream::iter(stream)).await?;
     let plan = client
@@ -120,7 +134,9 @@ async fn one_session(
             })
             .await?;
     }
-    client.close_session(pb::CloseSessionRequest { session_id: id }).await?;
+    client
+        .close_session(pb::CloseSessionRequest { session_id: id })
+        .await?;
     Ok(())
 }
 
@@ -133,7 +149,10 @@ struct Tally {
 
 fn main() -> anyhow::Result<()> {
     let options = parse_args()?;
-    tokio::runtime::Builder::new_multi_thread().enable_all().build()?.block_on(run(options))
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()?
+        .block_on(run(options))
 }
 
 async fn run(o: Options) -> anyhow::Result<()> {
@@ -150,20 +169,37 @@ async fn run(o: Options) -> anyhow::Result<()> {
     let server = tokio::spawn(keygrasp::service::run_app(grpc, http, app, async {
         let _ = stop_rx.await;
     }));
-    let spec = keygrasp::sim::SceneSpec { class: "cup".into(), instance: 1, seed: 11, yaw_rad: 0.4, scale: 1.0 };
+    let spec = keygrasp::sim::SceneSpec {
+        class: "cup".into(),
+        instance: 1,
+        seed: 11,
+        yaw_rad: 0.4,
+        scale: 1.0,
+    };
     let render = keygrasp::sim::RenderConfig {
         intrinsics: keygrasp::camera::Intrinsics::d415_at_width(o.width),
         ..keygrasp::sim::RenderConfig::default()
     };
     let scene = keygrasp::sim::render_scene(&spec, &render)?;
-    let frames: Arc<Vec<pb::Frame>> =
-        Arc::new(scene.capture.frames.iter().map(|f| frame_to_pb(f, &Default::default(), true)).collect());
+    let frames: Arc<Vec<pb::Frame>> = Arc::new(
+        scene
+            .capture
+            .frames
+            .iter()
+            .map(|f| frame_to_pb(f, &Default::default(), true))
+            .collect(),
+    );
 
     let duration = Duration::from_secs_f64(o.minutes * 60.0);
     let period = Duration::from_secs_f64(1.0 / o.rate_per_client);
     println!(
         "soak: {} clients × {:.2} sessions/s for {:.1} min (cup/handover, {} frames of {}×{})",
-        o.clients, o.rate_per_client, o.minutes, frames.len(), render.intrinsics.width, render.intrinsics.height
+        o.clients,
+        o.rate_per_client,
+        o.minutes,
+        frames.len(),
+        render.intrinsics.width,
+        render.intrinsics.height
     );
     let tally = Arc::new(Mutex::new(Tally::default()));
     let start = Instant::now();
@@ -222,7 +258,13 @@ async fn run(o: Options) -> anyhow::Result<()> {
     let warm = duration.as_secs_f64() / 3600.0 / 10.0;
     let steady: Vec<(f64, f64)> = rss.iter().copied().filter(|(h, _)| *h >= warm).collect();
     let slope_mb_h = slope(&steady);
-    println!("sessions {}  errors {}  p50 {:.1} ms  p99 {:.1} ms", t.latencies.len(), t.errors, percentile_ms(&t.latencies, 0.5), percentile_ms(&t.latencies, 0.99));
+    println!(
+        "sessions {}  errors {}  p50 {:.1} ms  p99 {:.1} ms",
+        t.latencies.len(),
+        t.errors,
+        percentile_ms(&t.latencies, 0.5),
+        percentile_ms(&t.latencies, 0.99)
+    );
     if let Some(e) = &t.first_error {
         println!("first error: {e}");
     }
@@ -232,7 +274,11 @@ async fn run(o: Options) -> anyhow::Result<()> {
         steady.last().map_or(f64::NAN, |s| s.1),
         slope_mb_h,
         steady.len(),
-        if slope_mb_h.abs() <= o.max_slope_mb_h { "FLAT" } else { "GROWING" }
+        if slope_mb_h.abs() <= o.max_slope_mb_h {
+            "FLAT"
+        } else {
+            "GROWING"
+        }
     );
     Ok(())
 }

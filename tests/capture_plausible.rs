@@ -91,9 +91,8 @@ fn principal_point_far_outside_the_image_is_refused() {
 #[test]
 fn camera_translations_of_plus_and_minus_1e308_are_refused() {
     for value in [1e308, -1e308] {
-        let (field, why) = refused_field(|j| {
-            j["frames"][1]["world_from_camera"]["translation"][2] = value.into()
-        });
+        let (field, why) =
+            refused_field(|j| j["frames"][1]["world_from_camera"]["translation"][2] = value.into());
         assert_eq!(field, "frames[1].world_from_camera.translation", "{why}");
         assert!(why.contains("100 m"), "{why}");
     }
@@ -109,7 +108,8 @@ fn table_offsets_of_plus_and_minus_1e308_are_refused() {
 
 #[test]
 fn keypoints_3d_at_1e308_are_refused() {
-    let (field, _) = refused_field(|j| j["keypoints_3d"]["top"] = serde_json::json!([0.0, 1e308, 0.0]));
+    let (field, _) =
+        refused_field(|j| j["keypoints_3d"]["top"] = serde_json::json!([0.0, 1e308, 0.0]));
     assert_eq!(field, "keypoints_3d.top");
 }
 
@@ -185,7 +185,10 @@ fn a_capture_json_symlinked_outside_is_refused() {
     std::fs::copy(&json, &elsewhere).unwrap();
     replace_with_symlink(&json, &elsewhere);
     let err = Capture::load(dir.path()).unwrap_err();
-    assert!(err.to_string().contains("outside the capture directory"), "{err}");
+    assert!(
+        err.to_string().contains("outside the capture directory"),
+        "{err}"
+    );
 }
 
 #[cfg(unix)]

@@ -60,7 +60,10 @@ fn stored_ids(models: &Path) -> BTreeSet<String> {
 }
 
 fn model_ids(models: &Path) -> BTreeSet<String> {
-    let path = models.join("task_models").join(CLASS).join(format!("{TASK}.json"));
+    let path = models
+        .join("task_models")
+        .join(CLASS)
+        .join(format!("{TASK}.json"));
     let model: serde_json::Value =
         serde_json::from_slice(&std::fs::read(path).unwrap()).expect("model file is whole JSON");
     model["exemplar_ids"]
@@ -74,7 +77,11 @@ fn model_ids(models: &Path) -> BTreeSet<String> {
 async fn check_restarted(server: &Spawned, models: &Path, acknowledged: &BTreeSet<String>) {
     let mut temps = Vec::new();
     files_named(models, &|n| n.contains(".tmp-"), &mut temps);
-    assert!(temps.is_empty(), "temporary files left: {temps:?}\n{}", server.log());
+    assert!(
+        temps.is_empty(),
+        "temporary files left: {temps:?}\n{}",
+        server.log()
+    );
 
     let on_disk = stored_ids(models);
     let missing: Vec<_> = acknowledged.difference(&on_disk).collect();
@@ -119,7 +126,12 @@ async fn acknowledged_uploads_survive_kill_9_and_the_index_follows_the_files() {
     let models = store.path().join("models");
     copy_tree(&shipped_models(), &models);
     let shipped_dir = models.join("exemplars").join(CLASS).join(TASK);
-    let first = std::fs::read_dir(&shipped_dir).unwrap().next().unwrap().unwrap().path();
+    let first = std::fs::read_dir(&shipped_dir)
+        .unwrap()
+        .next()
+        .unwrap()
+        .unwrap()
+        .path();
     let shipped: serde_json::Value =
         serde_json::from_slice(&std::fs::read(first).unwrap()).unwrap();
 

@@ -218,11 +218,10 @@ fn real_dashboard() -> serde_json::Value {
 /// Replaces the first panel query with one naming a metric nobody exports.
 fn broken_copy(dashboard: &serde_json::Value) -> serde_json::Value {
     let mut text = serde_json::to_string(dashboard).unwrap();
-    let at = text.find("keygrasp_plans_total").expect("a plans query to break");
-    text.replace_range(
-        at..at + "keygrasp_plans_total".len(),
-        "keygrasp_plan_total",
-    );
+    let at = text
+        .find("keygrasp_plans_total")
+        .expect("a plans query to break");
+    text.replace_range(at..at + "keygrasp_plans_total".len(), "keygrasp_plan_total");
     serde_json::from_str(&text).unwrap()
 }
 
@@ -259,7 +258,10 @@ fn a_query_naming_a_missing_metric_or_label_fails_the_check() {
         {"title": "A", "targets": [{"expr": "sum(rate(a_totl[1m]))"}]}
     ]});
     let err = check(&typo, scrape).unwrap_err();
-    assert!(err[0].contains("a_totl") && err[0].contains("\"A\""), "{err:?}");
+    assert!(
+        err[0].contains("a_totl") && err[0].contains("\"A\""),
+        "{err:?}"
+    );
     let label = serde_json::json!({"panels": [
         {"title": "A", "targets": [{"expr": "sum(a_total{synthetic=\"false\"})"}]}
     ]});
@@ -267,7 +269,10 @@ fn a_query_naming_a_missing_metric_or_label_fails_the_check() {
     assert!(err[0].contains("synthetic"), "{err:?}");
     // The real dashboard, broken, against a scrape that has every family but the typo.
     let err = check(&broken_copy(&real_dashboard()), scrape).unwrap_err();
-    assert!(err.iter().any(|p| p.contains("keygrasp_plan_total")), "{err:?}");
+    assert!(
+        err.iter().any(|p| p.contains("keygrasp_plan_total")),
+        "{err:?}"
+    );
 }
 
 fn frames() -> Vec<pb::Frame> {
@@ -292,7 +297,9 @@ fn frames() -> Vec<pb::Frame> {
 }
 
 async fn scrape(server: &Spawned) -> String {
-    let response = reqwest::get(server.url("/metrics")).await.expect("GET /metrics");
+    let response = reqwest::get(server.url("/metrics"))
+        .await
+        .expect("GET /metrics");
     assert_eq!(response.status(), 200);
     response.text().await.unwrap()
 }
@@ -305,11 +312,18 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
 
     // A fresh server already exports every family the dashboard uses, at zero.
     let fresh = scrape(&server).await;
-    let checked = check(&dashboard, &fresh).unwrap_or_else(|p| panic!("fresh server:\n{}", p.join("\n")));
-    assert!(checked >= 15, "only {checked} selectors found in the dashboard");
+    let checked =
+        check(&dashboard, &fresh).unwrap_or_else(|p| panic!("fresh server:\n{}", p.join("\n")));
+    assert!(
+        checked >= 15,
+        "only {checked} selectors found in the dashboard"
+    );
     assert_eq!(sum_of(&fresh, "keygrasp_plans_total", &[]), 0.0);
     assert_eq!(sum_of(&fresh, "keygrasp_sessions_expired_total", &[]), 0.0);
-    assert!(fresh.contains("# HELP keygrasp_retrain_duration_seconds"), "no help text");
+    assert!(
+        fresh.contains("# HELP keygrasp_retrain_duration_seconds"),
+        "no help text"
+    );
 
     // One full session, its outcome marked synthetic (nothing was executed).
     let mut client = GraspPlannerClient::connect(server.grpc_uri())
@@ -349,7 +363,10 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
         .await
         .unwrap()
         .into_inner();
-    assert!(!plan.grasps.is_empty(), "the cup handover plan found no grasp");
+    assert!(
+        !plan.grasps.is_empty(),
+        "the cup handover plan found no grasp"
+    );
     client
         .report_outcome(pb::ReportOutcomeRequest {
             session_id: id.clone(),
@@ -374,11 +391,21 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
         wire.len() as f64
     );
     assert_eq!(sum_of(&after, "keygrasp_plans_total", &[]), 1.0);
-    assert_eq!(sum_of(&after, "keygrasp_outcomes_total", &[("synthetic", "true")]), 1.0);
-    assert_eq!(sum_of(&after, "keygrasp_outcomes_total", &[("synthetic", "false")]), 0.0);
+    assert_eq!(
+        sum_of(&after, "keygrasp_outcomes_total", &[("synthetic", "true")]),
+        1.0
+    );
+    assert_eq!(
+        sum_of(&after, "keygrasp_outcomes_total", &[("synthetic", "false")]),
+        0.0
+    );
     assert_eq!(sum_of(&after, "keygrasp_sessions_open", &[]), 0.0);
     assert!(
-        sum_of(&after, "keygrasp_http_requests_total", &[("route", "/metrics")]) >= 1.0,
+        sum_of(
+            &after,
+            "keygrasp_http_requests_total",
+            &[("route", "/metrics")]
+        ) >= 1.0,
         "the first scrape was not counted"
     );
 

@@ -116,7 +116,12 @@ fn kubernetes_annotations_ports_and_probes_match_the_server() {
     let service_ports: Vec<(String, String)> = text
         .lines()
         .filter(|l| l.contains("targetPort"))
-        .map(|l| (values_of(l, "port")[0].clone(), values_of(l, "targetPort")[0].clone()))
+        .map(|l| {
+            (
+                values_of(l, "port")[0].clone(),
+                values_of(l, "targetPort")[0].clone(),
+            )
+        })
         .collect();
     assert_eq!(
         service_ports,
@@ -145,6 +150,9 @@ fn the_key_reader_finds_flow_map_values() {
         values_of("- { name: http, containerPort: 8080 }", "containerPort"),
         vec!["8080"]
     );
-    assert_eq!(values_of("  metrics_path: /metrics # c", "metrics_path"), vec!["/metrics"]);
+    assert_eq!(
+        values_of("  metrics_path: /metrics # c", "metrics_path"),
+        vec!["/metrics"]
+    );
     assert!(values_of("xport: 1", "port").is_empty());
 }

@@ -31,7 +31,9 @@ fn config() -> ProptestConfig {
 #[test]
 fn the_seeds_are_valid_inputs() {
     let s = seeds();
-    assert!(keygrasp::capture::Capture::from_json_str(s.capture_dir.path(), &s.capture_json).is_ok());
+    assert!(
+        keygrasp::capture::Capture::from_json_str(s.capture_dir.path(), &s.capture_json).is_ok()
+    );
     for (i, ply) in s.ply.iter().enumerate() {
         std::fs::write(s.capture_dir.path().join("seed.ply"), ply).unwrap();
         let read = keygrasp::geometry::ply::read_mesh(&s.capture_dir.path().join("seed.ply"));

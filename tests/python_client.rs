@@ -74,7 +74,15 @@ async fn the_readme_example_reports_nothing_unless_told_what_happened() {
     let capture = work.path().join("cup1");
     // As the README renders it.
     let render = Command::new(env!("CARGO_BIN_EXE_keygrasp"))
-        .args(["render-scene", "--class", "cup", "--instance", "1", "--seed", "7"])
+        .args([
+            "render-scene",
+            "--class",
+            "cup",
+            "--instance",
+            "1",
+            "--seed",
+            "7",
+        ])
         .arg("--out")
         .arg(&capture)
         .output()
@@ -107,7 +115,11 @@ async fn the_readme_example_reports_nothing_unless_told_what_happened() {
         sum_of(
             &after,
             "keygrasp_outcomes_total",
-            &[("synthetic", "false"), ("held", "true"), ("task_met", "true")]
+            &[
+                ("synthetic", "false"),
+                ("held", "true"),
+                ("task_met", "true")
+            ]
         ),
         1.0,
         "{after}"
@@ -116,7 +128,14 @@ async fn the_readme_example_reports_nothing_unless_told_what_happened() {
     // A contradictory report is refused by the client itself, before any RPC.
     let bad = Command::new(&python)
         .arg(Path::new(ROOT).join("examples/python/client.py"))
-        .args(["--capture", "x", "--task", "pour", "--report", "dropped,task_met"])
+        .args([
+            "--capture",
+            "x",
+            "--task",
+            "pour",
+            "--report",
+            "dropped,task_met",
+        ])
         .output()
         .unwrap();
     assert!(!bad.status.success());

@@ -60,14 +60,14 @@ impl CaptureDir {
                 "path {rel:?} must be relative to the capture directory and stay inside it"
             )));
         }
-        let resolved = self
-            .canonical
-            .join(path)
-            .canonicalize()
-            .map_err(|source| CaptureError::Io {
-                path: self.given.join(path),
-                source,
-            })?;
+        let resolved =
+            self.canonical
+                .join(path)
+                .canonicalize()
+                .map_err(|source| CaptureError::Io {
+                    path: self.given.join(path),
+                    source,
+                })?;
         if !resolved.starts_with(&self.canonical) {
             return Err(refuse(format!(
                 "path {rel:?} resolves to {} outside the capture directory {} (a symlink?)",

@@ -94,7 +94,10 @@ pub fn keypoint_2d(kp: &Keypoint2d, k: &Intrinsics) -> Result<(), (&'static str,
 /// Every coordinate of a world-frame point or translation within
 /// ±[`MAX_WORLD_COORDINATE_M`].
 pub fn world_point(p: &[f64; 3]) -> Result<(), String> {
-    match p.iter().find(|c| !(c.is_finite() && c.abs() <= MAX_WORLD_COORDINATE_M)) {
+    match p
+        .iter()
+        .find(|c| !(c.is_finite() && c.abs() <= MAX_WORLD_COORDINATE_M))
+    {
         None => Ok(()),
         Some(c) => Err(format!(
             "coordinate {c:e} m is beyond ±{MAX_WORLD_COORDINATE_M} m of the world origin"

@@ -143,7 +143,8 @@ const FAMILIES: [Family; 12] = [
         name: "keygrasp_retrains_total",
         kind: Kind::Counter,
         unit: Unit::Count,
-        help: "Task-model refits after an exemplar upload or deletion, by model and result (count).",
+        help:
+            "Task-model refits after an exemplar upload or deletion, by model and result (count).",
     },
     Family {
         name: "keygrasp_retrain_duration_seconds",
@@ -235,7 +236,8 @@ pub fn register_models(models: &[(String, u64)]) {
                 "result" => result
             );
         }
-        let _ = metrics::histogram!("keygrasp_retrain_duration_seconds", "model" => model_id.clone());
+        let _ =
+            metrics::histogram!("keygrasp_retrain_duration_seconds", "model" => model_id.clone());
     }
 }
 

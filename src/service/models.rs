@@ -59,8 +59,12 @@ impl Models {
         let mut registry = ModelRegistry::load(&store)?;
         for r in registry.reconcile(&store) {
             match &r.result {
-                Ok(model) => tracing::warn!(model = %model.id(), version = model.version, "model refitted: it lagged its exemplar files"),
-                Err(err) => tracing::error!(class = %r.class, task = %r.task, error = %err, "model lags its exemplar files and cannot be refitted"),
+                Ok(model) => {
+                    tracing::warn!(model = %model.id(), version = model.version, "model refitted: it lagged its exemplar files")
+                }
+                Err(err) => {
+                    tracing::error!(class = %r.class, task = %r.task, error = %err, "model lags its exemplar files and cannot be refitted")
+                }
             }
         }
         if registry.classes().is_empty() {

@@ -33,7 +33,9 @@ pub(super) fn remove_stale_temp_files(root: &Path) -> Result<Vec<PathBuf>, Store
                 source,
             })?;
             let path = entry.path();
-            let Ok(kind) = entry.file_type() else { continue };
+            let Ok(kind) = entry.file_type() else {
+                continue;
+            };
             if kind.is_dir() {
                 dirs.push(path);
                 continue;

@@ -8,7 +8,7 @@
 
 use keygrasp::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
 use keygrasp::capture::Capture;
-use keygrasp::geometry::{pose_from_parts, ply, Plane, Point3, TriMesh, Vector3};
+use keygrasp::geometry::{ply, pose_from_parts, Plane, Point3, TriMesh, Vector3};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
@@ -18,8 +18,18 @@ pub type Op = (usize, u8, u8);
 
 /// Values that break naive numeric code, spliced into JSON number fields.
 pub const EXTREME_NUMBERS: [&str; 12] = [
-    "1e308", "-1e308", "1e-300", "0", "-0", "1e999", "-1", "4294967296", "18446744073709551616",
-    "0.5", "65535", "-2147483649",
+    "1e308",
+    "-1e308",
+    "1e-300",
+    "0",
+    "-0",
+    "1e999",
+    "-1",
+    "4294967296",
+    "18446744073709551616",
+    "0.5",
+    "65535",
+    "-2147483649",
 ];
 
 /// Applies `ops` to `seed`: overwrite, insert, delete, duplicate a slice, or splice an
@@ -288,8 +298,8 @@ fn crc32(bytes: &[u8]) -> u32 {
 fn fix_png_crcs(bytes: &mut [u8]) {
     let mut at = 8;
     while at + 12 <= bytes.len() {
-        let len = u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]])
-            as usize;
+        let len =
+            u32::from_be_bytes([bytes[at], bytes[at + 1], bytes[at + 2], bytes[at + 3]]) as usize;
         let Some(end) = (at + 8).checked_add(len) else {
             return;
         };
