@@ -320,10 +320,19 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
     );
     assert_eq!(sum_of(&fresh, "keygrasp_plans_total", &[]), 0.0);
     assert_eq!(sum_of(&fresh, "keygrasp_sessions_expired_total", &[]), 0.0);
-    assert!(
-        fresh.contains("# HELP keygrasp_retrain_duration_seconds"),
-        "no help text"
-    );
+    // Every family the server declares is on the first scrape, at zero, with help text.
+    let fresh_samples = spawned::samples(&fresh);
+    for family in keygrasp::service::metrics::family_names() {
+        let count = format!("{family}_count");
+        let exported: Vec<f64> = fresh_samples
+            .iter()
+            .filter(|(n, _, _)| n == family || *n == count)
+            .map(|(_, _, v)| *v)
+            .collect();
+        assert!(!exported.is_empty(), "{family} is missing from a fresh server's /metrics");
+        assert!(exported.iter().all(|v| *v == 0.0), "{family} is not at zero: {exported:?}");
+        assert!(fresh.contains(&format!("# HELP {family} ")), "{family} has no help text");
+    }
 
     // One full session, its outcome marked synthetic (nothing was executed).
     let mut client = GraspPlannerClient::connect(server.grpc_uri())

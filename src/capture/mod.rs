@@ -13,8 +13,11 @@
 //! departures from the bare format, both optional and ignored by older readers:
 //! `ground_truth.parts` lists each part's density (`[{"name": "head", "density_kg_m3":
 //! 7850}]`) so an evaluation can compute mass from a capture alone; and paths must stay
-//! inside the capture directory (no absolute paths, no `..`), because a capture is data
-//! from outside and must not make us read arbitrary files.
+//! inside the capture directory (no absolute paths, no `..`, and no symlink out of it:
+//! every path is canonicalised, see `paths.rs`), because a capture is data from outside and
+//! must not make us read arbitrary files. Numbers must also be plausible, not merely
+//! finite ([`plausible`]): a focal length of 1e-300 px or a camera 1e308 m away is an error
+//! naming the field, not a capture that silently fuses into nothing.
 
 mod json;
 mod paths;
