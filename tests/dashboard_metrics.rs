@@ -329,9 +329,18 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
             .filter(|(n, _, _)| n == family || *n == count)
             .map(|(_, _, v)| *v)
             .collect();
-        assert!(!exported.is_empty(), "{family} is missing from a fresh server's /metrics");
-        assert!(exported.iter().all(|v| *v == 0.0), "{family} is not at zero: {exported:?}");
-        assert!(fresh.contains(&format!("# HELP {family} ")), "{family} has no help text");
+        assert!(
+            !exported.is_empty(),
+            "{family} is missing from a fresh server's /metrics"
+        );
+        assert!(
+            exported.iter().all(|v| *v == 0.0),
+            "{family} is not at zero: {exported:?}"
+        );
+        assert!(
+            fresh.contains(&format!("# HELP {family} ")),
+            "{family} has no help text"
+        );
     }
 
     // One full session, its outcome marked synthetic (nothing was executed).

@@ -126,11 +126,10 @@ impl Capture {
 
     fn parse(root: &CaptureDir, json_path: &Path, text: &str) -> Result<Capture, CaptureError> {
         let json_path = json_path.to_path_buf();
-        let raw: CaptureJson =
-            serde_json::from_str(&text).map_err(|source| CaptureError::Json {
-                path: json_path.clone(),
-                source,
-            })?;
+        let raw: CaptureJson = serde_json::from_str(text).map_err(|source| CaptureError::Json {
+            path: json_path.clone(),
+            source,
+        })?;
         let field = |field: &str, why: String| CaptureError::Field {
             path: json_path.clone(),
             field: field.to_string(),

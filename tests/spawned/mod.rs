@@ -153,8 +153,11 @@ fn serving_addrs(line: &str) -> Option<(SocketAddr, SocketAddr)> {
     Some((field("grpc_addr")?, field("http_addr")?))
 }
 
-/// Parses Prometheus text: every sample as (family-or-series name, labels, value).
-pub fn samples(text: &str) -> Vec<(String, Vec<(String, String)>, f64)> {
+/// One Prometheus sample: series name, labels, value.
+pub type Sample = (String, Vec<(String, String)>, f64);
+
+/// Parses Prometheus text: every sample as (series name, labels, value).
+pub fn samples(text: &str) -> Vec<Sample> {
     let mut out = Vec::new();
     for line in text.lines() {
         if line.is_empty() || line.starts_with('#') {
