@@ -13,8 +13,11 @@
 //! departures from the bare format, both optional and ignored by older readers:
 //! `ground_truth.parts` lists each part's density (`[{"name": "head", "density_kg_m3":
 //! 7850}]`) so an evaluation can compute mass from a capture alone; and paths must stay
-//! inside the capture directory (no absolute paths, no `..`), because a capture is data
-//! from outside and must not make us read arbitrary files.
+//! inside the capture directory (no absolute paths, no `..`, and no symlink out of it:
+//! every path is canonicalised, see `paths.rs`), because a capture is data from outside and
+//! must not make us read arbitrary files. Numbers must also be plausible, not merely
+//! finite ([`plausible`]): a focal length of 1e-300 px or a camera 1e308 m away is an error
+//! naming the field, not a capture that silently fuses into nothing.
 
 mod json;
 mod paths;
@@ -123,11 +126,10 @@ impl Capture {
 
     fn parse(root: &CaptureDir, json_path: &Path, text: &str) -> Result<Capture, CaptureError> {
         let json_path = json_path.to_path_buf();
-        let raw: CaptureJson =
-            serde_json::from_str(&text).map_err(|source| CaptureError::Json {
-                path: json_path.clone(),
-                source,
-            })?;
+        let raw: CaptureJson = serde_json::from_str(text).map_err(|source| CaptureError::Json {
+            path: json_path.clone(),
+            source,
+        })?;
         let field = |field: &str, why: String| CaptureError::Field {
             path: json_path.clone(),
             field: field.to_string(),
