@@ -172,8 +172,10 @@ fn uncertainty_falls_as_noisy_views_are_added() {
     for frame in &frames {
         let stats = grid.integrate(frame).unwrap();
         assert!(stats.pixels_used > 10_000);
-        // The sphere's rim is seen at grazing incidence: those pixels are dropped, counted.
-        assert!(stats.pixels_dropped > 0);
+        // The sphere's rim is seen at grazing incidence: those pixels are fused with eq. 9's
+        // large variance, not dropped, and counted.
+        assert!(stats.pixels_grazing > 0, "{stats:?}");
+        assert!(stats.pixels_dropped * 100 < stats.pixels_used, "{stats:?}");
         let extraction = grid.extract(&ExtractConfig::default()).unwrap();
         // The top cap is seen by every view: compare like with like.
         let s = &extraction.surface;

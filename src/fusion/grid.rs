@@ -84,8 +84,11 @@ pub(crate) fn local_index(x: i32, y: i32, z: i32) -> usize {
 pub struct IntegrationStats {
     /// Object pixels whose measurement was fused.
     pub pixels_used: usize,
-    /// Object pixels with a depth that were not fused (grazing incidence beyond the noise
-    /// model's limit, out of the depth range, or no neighbours to estimate a normal).
+    /// Of `pixels_used`, those seen beyond the noise model's sensor incidence limit
+    /// (`max_incidence_rad`): fused with eq. 9's large variance, not dropped.
+    pub pixels_grazing: usize,
+    /// Object pixels with a depth in range that were not fused: too few object neighbours
+    /// to estimate a normal (isolated specks).
     pub pixels_dropped: usize,
     /// Blocks newly allocated by this frame.
     pub blocks_allocated: usize,
@@ -184,6 +187,7 @@ impl PsdfGrid {
         self.frames += 1;
         Ok(IntegrationStats {
             pixels_used: pixels.used,
+            pixels_grazing: pixels.grazing,
             pixels_dropped: pixels.dropped,
             blocks_allocated,
         })

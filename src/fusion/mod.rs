@@ -15,8 +15,10 @@
 //!   than `truncation_m` behind the surface are left alone (they are occluded, not
 //!   observed).
 //! - The incidence angle θ of eq. 9 comes from the depth image itself (neighbouring pixels
-//!   back-projected, normal by cross product); pixels whose incidence the noise model
-//!   rejects are dropped and counted (see [`crate::camera::noise`]).
+//!   back-projected, normal by cross product). No pixel is dropped for its incidence: θ is
+//!   clamped just short of π/2, as the paper does, so grazing pixels give shape where
+//!   nothing better was measured and are outvoted where something was (see
+//!   [`crate::camera::noise`]); the sensor's own dropout near grazing stays the sensor's.
 //! - Marching cubes only runs in cells whose eight corners were all observed, so the mesh is
 //!   open where the cameras never looked (under the object, on the table) instead of
 //!   closing with invented faces at the edge of the truncation band.
@@ -76,8 +78,8 @@ pub struct FusionConfig {
 
 impl Default for FusionConfig {
     /// 2 mm voxels for tabletop objects; truncation 3 voxels (6 mm). The truncation must
-    /// exceed the depth noise (≈ 0.4 mm at 0.5 m, up to ≈ 10 mm at the 70° incidence
-    /// limit, but those pixels weigh little in eq. 1) and a couple of voxels so marching
+    /// exceed the depth noise (≈ 0.4 mm at 0.5 m; ≈ 10 mm at 70° incidence and more beyond,
+    /// but those pixels weigh little in eq. 1) and a couple of voxels so marching
     /// cubes sees the zero crossing; it must stay below the thickness of thin parts (a
     /// spoon handle, a dustpan's pan, a cup's wall) because a view's band behind the
     /// surface overwrites the other side's free space.

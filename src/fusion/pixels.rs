@@ -1,10 +1,12 @@
 //! Per-pixel measurement variance σ²_sens (eq. 7–9) of one frame, with the incidence angle θ
-//! of eq. 9 estimated from the depth image itself.
+//! of eq. 9 estimated from the depth image itself. No pixel is dropped for its incidence:
+//! eq. 9 is evaluated with θ clamped just short of π/2
+//! ([`crate::camera::NoiseModel::fusion_variance_m2`]), so grazing pixels weigh little.
 //!
 //! The normal comes from back-projected points, but not from single neighbouring pixels:
 //! eq. 9 gives millimetres of depth noise at 50–65° incidence, and over a one-pixel baseline
 //! (≈ 0.4 mm at 0.4 m) that noise turns the normal at random, so whole side faces would be
-//! dropped as "grazing". Instead each pixel's neighbourhood is summarised by the centroid of
+//! weighed as grazing. Instead each pixel's neighbourhood is summarised by the centroid of
 //! the back-projected object pixels in a (2R+1)² window ([`WINDOW_RADIUS_PX`], from integral
 //! images, O(1) per pixel), and the tangents are differences of the centroids
 //! [`STEP_PX`] pixels left/right and up/down. Centroids are averages of real surface points,
@@ -17,8 +19,8 @@ use crate::camera::Frame;
 use rayon::prelude::*;
 
 /// Depth jump, relative to the pixel's depth, that separates two surfaces (≈ 1.7 cm at
-/// 0.42 m between centroids [`STEP_PX`] apart: only beyond ≈ 83° incidence, which the noise
-/// model drops anyway, does one surface change that much).
+/// 0.42 m between centroids [`STEP_PX`] apart: only beyond ≈ 83° incidence, where eq. 9
+/// already gives a variance that counts for nothing, does one surface change that much).
 const EDGE_JUMP_RATIO: f64 = 0.04;
 
 /// Half-size of the averaging window, pixels (11×11 ≈ 4.6 mm at 0.42 m: noise on the
@@ -29,14 +31,17 @@ const WINDOW_RADIUS_PX: usize = 5;
 const STEP_PX: usize = 5;
 
 /// What one frame contributes: for every pixel, σ²_sens, or NaN when the pixel is not fused
-/// (outside the mask, no depth, out of range, or dropped).
+/// (outside the mask, no depth, out of range, or no normal could be estimated).
 pub(crate) struct PixelMeasurements {
     /// Row-major σ²_sens in m²; NaN = not used.
     pub variance_m2: Vec<f32>,
     /// Object pixels that carry a usable measurement.
     pub used: usize,
-    /// Object pixels with a depth in range that the noise model (or a missing normal)
-    /// rejected.
+    /// Of `used`, those whose estimated incidence exceeds the noise model's sensor limit
+    /// (`max_incidence_rad`): fused with eq. 9's large variance instead of dropped.
+    pub grazing: usize,
+    /// Object pixels with a depth in range that have too few object neighbours for a
+    /// normal (isolated specks).
     pub dropped: usize,
 }
 
@@ -108,6 +113,7 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
         return PixelMeasurements {
             variance_m2,
             used: 0,
+            grazing: 0,
             dropped: 0,
         };
     };
@@ -133,13 +139,13 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
     let integral = Integral::build(&points, bbox);
     let noise = config.noise;
     let (r, s) = (WINDOW_RADIUS_PX, STEP_PX as isize);
-    let counts: Vec<(usize, usize)> = variance_m2
+    let counts: Vec<[usize; 3]> = variance_m2
         .par_chunks_mut(width)
         .enumerate()
         .map(|(y, row)| {
-            let (mut used, mut dropped) = (0usize, 0usize);
+            let (mut used, mut grazing, mut dropped) = (0usize, 0usize, 0usize);
             if y < bbox[1] || y > bbox[3] {
-                return (0, 0);
+                return [0, 0, 0];
             }
             for x in bbox[0]..=bbox[2] {
                 let Some(p) = points[(y - bbox[1]) * bw + x - bbox[0]] else {
@@ -170,24 +176,26 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
                     dropped += 1;
                     continue;
                 }
-                let cos = (dot(n, p).abs() / (n_norm * norm(p))).min(1.0);
-                match noise.variance_m2(d, cos.acos()) {
+                let incidence = (dot(n, p).abs() / (n_norm * norm(p))).min(1.0).acos();
+                match noise.fusion_variance_m2(d, incidence) {
                     Some(v) => {
                         row[x] = v as f32;
                         used += 1;
+                        grazing += usize::from(incidence > noise.max_incidence_rad);
                     }
                     None => dropped += 1,
                 }
             }
-            (used, dropped)
+            [used, grazing, dropped]
         })
         .collect();
-    let (used, dropped) = counts
+    let [used, grazing, dropped] = counts
         .iter()
-        .fold((0, 0), |(u, d), &(cu, cd)| (u + cu, d + cd));
+        .fold([0; 3], |a, c| [a[0] + c[0], a[1] + c[1], a[2] + c[2]]);
     PixelMeasurements {
         variance_m2,
         used,
+        grazing,
         dropped,
     }
 }
@@ -277,7 +285,7 @@ mod tests {
     }
 
     #[test]
-    fn tilted_plane_matches_eq_9_and_grazing_is_dropped() {
+    fn tilted_plane_matches_eq_9_and_grazing_is_kept_with_little_weight() {
         let config = FusionConfig::default();
         // Plane z = 0.5 + tan(60°)·x in camera coordinates: incidence 60° at the centre.
         let slope = 60f32.to_radians().tan();
@@ -295,13 +303,26 @@ mod tests {
             v.sqrt(),
             expected.sqrt()
         );
+        // 75°: beyond the sensor's 70° limit, so the sensor would drop it; fusion keeps it
+        // with eq. 9's variance (σ ≈ 19 mm, against 0.36 mm head-on).
         let grazing = |px: f32, _py: f32| {
             let a = (px - 31.5) / 600.0;
-            0.5 / (1.0 - 85f32.to_radians().tan() * a)
+            0.5 / (1.0 - 75f32.to_radians().tan() * a)
         };
         let m = measure(&frame_of(grazing, None), &config);
-        assert!(m.variance_m2[23 * 64 + 31].is_nan());
-        assert!(m.dropped > 0);
+        let v = m.variance_m2[23 * 64 + 31] as f64;
+        let expected = config
+            .noise
+            .fusion_variance_m2(0.5, 75f64.to_radians())
+            .unwrap();
+        assert!(
+            (v.sqrt() - expected.sqrt()).abs() / expected.sqrt() < 0.05,
+            "grazing σ {} vs {}",
+            v.sqrt(),
+            expected.sqrt()
+        );
+        assert_eq!(m.dropped, 0);
+        assert!(m.grazing > 0 && m.grazing <= m.used);
     }
 
     #[test]
