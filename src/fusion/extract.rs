@@ -1,6 +1,7 @@
 //! From the fused grid to what the planner reads: the marching-cubes mesh, then a uniformly
-//! sampled point cloud on it with, per point, the outward normal (gradient of the trilinear
-//! SDF), the uncertainty `c_i` (√ of the trilinearly interpolated fused variance) and the
+//! sampled point cloud on it with, per point, the outward normal (a weighted fit of the field
+//! around the point, see `normals.rs`; the trilinear gradient, then the face, where the fit
+//! has too few voxels), the uncertainty `c_i` (√ of the trilinearly interpolated fused variance) and the
 //! surface variation `u_i` (eq. 4) of its k nearest neighbours.
 
 use super::grid::PsdfGrid;
@@ -93,10 +94,12 @@ impl PsdfGrid {
             .map(|&(p, t)| {
                 let (gradient, variance) = self.trilinear(&p);
                 let face = mesh.triangle_normal(t);
-                let normal = gradient
-                    .and_then(|g| g.try_normalize(1e-12))
-                    // A gradient against the face means the cell is too noisy to trust.
-                    .filter(|n| n.dot(&face) > 0.0)
+                // A normal against the face means the neighbourhood is too noisy to trust.
+                let facing = |n: &Vector3| n.dot(&face) > 0.0;
+                let normal = self
+                    .fitted_normal(&p)
+                    .filter(facing)
+                    .or_else(|| gradient.and_then(|g| g.try_normalize(1e-12)).filter(facing))
                     .unwrap_or(face);
                 let sigma = match variance {
                     Some(v) => v.max(0.0).sqrt(),

@@ -4,7 +4,10 @@
 //!   projection on the true mesh with parry);
 //! - completeness: mean distance from samples of the true surface to the nearest
 //!   reconstructed point, over the part of the true surface at least one camera saw;
-//! - chamfer: the mean of the two.
+//! - chamfer: the mean of the two;
+//! - normal error: the angle between each surface point's recovered normal and the true
+//!   mesh's outward normal at the point's projection, over observed points only (the
+//!   projection is seen by a camera, as below), which is what eq. 3's friction cone reads.
 //!
 //! A true-surface sample counts as seen when it faces the camera, projects inside a frame, onto an object
 //! pixel (if the frame has a mask), and that pixel's depth agrees with the sample's depth
@@ -15,8 +18,9 @@
 use super::extract::Extraction;
 use crate::camera::Frame;
 use crate::geometry::neighbours::PointIndex;
+use crate::geometry::Surface;
 use crate::geometry::{Point3, TriMesh, Vector3};
-use parry3d_f64::query::PointQuery;
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -145,4 +149,77 @@ fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
         .depth
         .get_m(x, y)
         .is_some_and(|d| (d as f64 - in_camera.z).abs() <= SEEN_TOLERANCE_M)
+}
+
+/// Surface points farther than this from the true mesh are not scored for their normal: their
+/// "true normal" would be that of whatever part happens to be nearest (a stray fragment).
+pub const NORMAL_MAX_DISTANCE_M: f64 = 0.004;
+
+/// Angular error of recovered normals against the truth, observed points only.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct NormalErrors {
+    /// One angle per scored point, degrees, sorted ascending.
+    pub observed_deg: Vec<f64>,
+    /// Points not scored: farther than [`NORMAL_MAX_DISTANCE_M`] from the truth, or whose
+    /// projection on the truth no camera saw.
+    pub skipped: usize,
+}
+
+impl NormalErrors {
+    /// The `q`-quantile (0 = smallest, 0.5 = median, 1 = largest) of the observed errors,
+    /// degrees; NaN when nothing was scored.
+    pub fn quantile_deg(&self, q: f64) -> f64 {
+        let n = self.observed_deg.len();
+        if n == 0 || !q.is_finite() {
+            return f64::NAN;
+        }
+        let rank = (q.clamp(0.0, 1.0) * (n - 1) as f64).round() as usize;
+        self.observed_deg[rank]
+    }
+
+    /// Median error, degrees.
+    pub fn median_deg(&self) -> f64 {
+        self.quantile_deg(0.5)
+    }
+}
+
+/// Angle between each recovered normal of `surface` and the outward normal of the triangle of
+/// `truth` its point projects onto, for points within [`NORMAL_MAX_DISTANCE_M`] of the truth
+/// whose projection one of `frames` saw. An empty or unusable truth scores nothing.
+pub fn normal_errors(surface: &Surface, truth: &TriMesh, frames: &[Frame]) -> NormalErrors {
+    let Ok(parry) = truth.to_parry() else {
+        return NormalErrors {
+            observed_deg: Vec::new(),
+            skipped: surface.len(),
+        };
+    };
+    let scored: Vec<Option<f64>> = surface
+        .points
+        .par_iter()
+        .zip(surface.normals.par_iter())
+        .map(|(p, n)| {
+            let (projection, (triangle, _)) = parry
+                .project_local_point_and_get_location_with_max_dist(
+                    p,
+                    false,
+                    NORMAL_MAX_DISTANCE_M,
+                )?;
+            let true_normal = truth.triangle_normal(triangle as usize);
+            if !frames
+                .iter()
+                .any(|f| seen_by(f, &projection.point, &true_normal))
+            {
+                return None;
+            }
+            let cos = n.dot(&true_normal) / (n.norm() * true_normal.norm());
+            cos.is_finite()
+                .then(|| cos.clamp(-1.0, 1.0).acos().to_degrees())
+        })
+        .collect();
+    let mut observed_deg: Vec<f64> = scored.iter().flatten().copied().collect();
+    observed_deg.sort_by(f64::total_cmp);
+    NormalErrors {
+        skipped: surface.len() - observed_deg.len(),
+        observed_deg,
+    }
 }

@@ -28,6 +28,7 @@ mod grid;
 mod marching;
 mod mc_table;
 pub mod metrics;
+mod normals;
 mod pixels;
 
 pub use extract::{ExtractConfig, Extraction};

@@ -1,0 +1,183 @@
+//! Surface normals from the fused field (sec. III-A's surface, read by eq. 3's friction
+//! cone): a weighted least-squares fit of a linear signed distance
+//! `d(x) ≈ d₀ + ∇d · (x − p)` to the voxels within a few voxels of the point, each voxel
+//! weighted by a smooth distance kernel and by `1/c` (its fused σ) once `c` exceeds a voxel,
+//! so poorly observed voxels (grazing views) barely move the normal. The normal is
+//! `∇d / |∇d|`.
+//!
+//! Departure from the paper, which takes the normal of the reconstruction as given: the
+//! gradient of a single trilinear cell differences eight voxels a voxel apart, so the depth
+//! noise of eq. 7–9 (comparable to a voxel at 50–70° incidence) turns it by tens of degrees.
+//! The fit averages over the ≈ 60 voxels of a ball of [`FIT_RADIUS_VOXELS`] instead.
+//!
+//! Voxels whose mean sits at the truncation (`|d̄| ≥ CLAMP_FRACTION · truncation`) are left
+//! out: free space is clamped to `+truncation`, which is not linear in the distance.
+//!
+//! Why `1/c` is capped at one voxel: below that the fused σ mostly counts how many views saw
+//! the voxel, not how far its mean is from the truth (the residual is then the grid's, a
+//! fraction of a voxel). An uncapped `1/c` lets the few most-viewed voxels outweigh the rest
+//! of the ball, which on the sim's classes made the median error worse or no better on every
+//! class; the cap still keeps grazing-only voxels, σ of centimetres, nearly out of the fit.
+
+use super::grid::{local_index, Block, BlockKey, PsdfGrid, BLOCK_SIDE};
+use crate::geometry::{Point3, Vector3};
+use nalgebra::{Matrix4, Vector4};
+
+/// Radius of the fitted ball, voxels (6 mm at 2 mm voxels): ≈ 110 voxels, of which the
+/// unclamped band keeps about half, average the sensor noise; a smaller ball (2 voxels)
+/// doubled the median error, a larger one (3.5) bent the normals of 6 mm shafts.
+pub(crate) const FIT_RADIUS_VOXELS: f64 = 3.0;
+
+/// Voxels whose |d̄| is at least this fraction of the truncation are not fitted.
+const CLAMP_FRACTION: f32 = 0.95;
+
+/// Fewest voxels a fit needs (four unknowns, and noise to average).
+const MIN_VOXELS: usize = 10;
+
+/// A voxel taking part in the fit: offset from the point (m), mean (m), weight.
+#[derive(Clone, Copy)]
+struct Sample {
+    offset_m: Vector3,
+    mean_m: f64,
+    weight: f64,
+}
+
+impl PsdfGrid {
+    /// The unit outward normal at `p` from the weighted fit of the field, or `None` where
+    /// too few observed voxels surround it or the fit is degenerate.
+    pub(crate) fn fitted_normal(&self, p: &Point3) -> Option<Vector3> {
+        let (_, gradient) = solve(&self.fit_samples(p))?;
+        gradient.try_normalize(1e-9)
+    }
+
+    /// Observed, unclamped voxels within [`FIT_RADIUS_VOXELS`] of `p`, weighted.
+    fn fit_samples(&self, p: &Point3) -> Vec<Sample> {
+        let v = self.config().voxel_size_m;
+        let trunc = self.config().truncation_m as f32;
+        let q = p.coords / v;
+        let r = FIT_RADIUS_VOXELS;
+        let lo = [
+            (q.x - r).ceil() as i32,
+            (q.y - r).ceil() as i32,
+            (q.z - r).ceil() as i32,
+        ];
+        let hi = [
+            (q.x + r).floor() as i32,
+            (q.y + r).floor() as i32,
+            (q.z + r).floor() as i32,
+        ];
+        // The ball spans at most two blocks per axis: look each block up once.
+        let block_lo: BlockKey = lo.map(|c| c.div_euclid(BLOCK_SIDE));
+        let blocks: [Option<&Block>; 8] = std::array::from_fn(|c| {
+            self.block(&[
+                block_lo[0] + (c & 1) as i32,
+                block_lo[1] + ((c >> 1) & 1) as i32,
+                block_lo[2] + ((c >> 2) & 1) as i32,
+            ])
+        });
+        let r2 = r * r;
+        // Gaussian kernel with σ = radius / 2: the rim of the ball weighs e⁻² of the centre.
+        let kernel_scale = 2.0 / r2;
+        let mut samples = Vec::with_capacity(64);
+        for z in lo[2]..=hi[2] {
+            for y in lo[1]..=hi[1] {
+                for x in lo[0]..=hi[0] {
+                    let offset = Vector3::new(x as f64 - q.x, y as f64 - q.y, z as f64 - q.z);
+                    let d2 = offset.norm_squared();
+                    if d2 > r2 {
+                        continue;
+                    }
+                    let g = [x, y, z];
+                    let b: [i32; 3] = std::array::from_fn(|a| g[a].div_euclid(BLOCK_SIDE));
+                    let slot =
+                        (b[0] - block_lo[0]) + 2 * (b[1] - block_lo[1]) + 4 * (b[2] - block_lo[2]);
+                    let Some(block) = usize::try_from(slot)
+                        .ok()
+                        .and_then(|s| blocks.get(s).copied().flatten())
+                    else {
+                        continue;
+                    };
+                    let voxel = &block.voxels[local_index(
+                        x.rem_euclid(BLOCK_SIDE),
+                        y.rem_euclid(BLOCK_SIDE),
+                        z.rem_euclid(BLOCK_SIDE),
+                    )];
+                    if voxel.count == 0 || voxel.mean_m.abs() >= CLAMP_FRACTION * trunc {
+                        continue;
+                    }
+                    let sigma = (voxel.variance_m2 as f64).max(0.0).sqrt();
+                    samples.push(Sample {
+                        offset_m: offset * v,
+                        mean_m: voxel.mean_m as f64,
+                        weight: (-kernel_scale * d2).exp() * confidence(sigma, v),
+                    });
+                }
+            }
+        }
+        samples
+    }
+}
+
+/// `1/c` relative to one voxel, capped at 1 (see the module header).
+fn confidence(sigma_m: f64, voxel_m: f64) -> f64 {
+    if sigma_m > voxel_m {
+        voxel_m / sigma_m
+    } else {
+        1.0
+    }
+}
+
+/// Weighted least squares for `(d₀, ∇d)`; `None` when under-determined.
+fn solve(samples: &[Sample]) -> Option<(f64, Vector3)> {
+    if samples.len() < MIN_VOXELS {
+        return None;
+    }
+    let mut normal_matrix = Matrix4::<f64>::zeros();
+    let mut rhs = Vector4::<f64>::zeros();
+    for s in samples {
+        let row = Vector4::new(1.0, s.offset_m.x, s.offset_m.y, s.offset_m.z);
+        normal_matrix += s.weight * row * row.transpose();
+        rhs += s.weight * s.mean_m * row;
+    }
+    let solution = normal_matrix.cholesky()?.solve(&rhs);
+    solution.iter().all(|c| c.is_finite()).then(|| {
+        (
+            solution[0],
+            Vector3::new(solution[1], solution[2], solution[3]),
+        )
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use crate::fusion::{FusionConfig, PsdfGrid};
+    use crate::geometry::{Point3, Vector3};
+
+    #[test]
+    fn fitted_normals_of_an_exact_sphere_are_radial() {
+        let centre = Point3::new(0.0113, -0.0069, 0.0207);
+        let radius = 0.02;
+        let mut grid = PsdfGrid::new(FusionConfig::default()).unwrap();
+        let reach = Vector3::repeat(radius + 0.01);
+        grid.fill_from_sdf(&(centre - reach), &(centre + reach), 0.0005, |p| {
+            (p - centre).norm() - radius
+        })
+        .unwrap();
+        let mut worst_deg: f64 = 0.0;
+        for k in 0..200 {
+            // A spiral of directions over the whole sphere.
+            let z = -1.0 + (k as f64 + 0.5) / 100.0;
+            let a = k as f64 * 2.399963;
+            let radial = Vector3::new(
+                (1.0 - z * z).sqrt() * a.cos(),
+                (1.0 - z * z).sqrt() * a.sin(),
+                z,
+            );
+            let n = grid.fitted_normal(&(centre + radial * radius)).unwrap();
+            worst_deg = worst_deg.max(n.dot(&radial).clamp(-1.0, 1.0).acos().to_degrees());
+        }
+        assert!(worst_deg < 1.0, "worst normal error {worst_deg:.2}°");
+        // Nothing observed, nothing fitted.
+        assert!(grid.fitted_normal(&(centre + Vector3::x() * 0.5)).is_none());
+    }
+}
