@@ -3,7 +3,7 @@
 
 mod panda_common;
 
-use keygrasp::fusion::Extraction;
+use keygrasp::fusion::{Extraction, SpaceMap};
 use keygrasp::geometry::{Plane, Point3};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
@@ -41,6 +41,7 @@ fn setup() -> (Extraction, Gripper, Reachability) {
         vertex_sigma_m: vec![0.001; mesh.vertices.len()],
         mesh,
         surface,
+        space: SpaceMap::unobserved(0.002),
     };
     let (gripper, reach) = panda_common::panda();
     (extraction, gripper, reach)

@@ -6,6 +6,7 @@
 
 use super::grid::PsdfGrid;
 use super::marching::march;
+use super::space::SpaceMap;
 use super::FusionError;
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::variation::surface_variation;
@@ -51,6 +52,8 @@ pub struct Extraction {
     pub vertex_sigma_m: Vec<f64>,
     /// Uniformly sampled points with normals, `c_i` and `u_i`.
     pub surface: Surface,
+    /// Known (free or occupied) and unknown space of the grid it came from.
+    pub space: SpaceMap,
 }
 
 impl PsdfGrid {
@@ -121,6 +124,7 @@ impl PsdfGrid {
             mesh,
             vertex_sigma_m: raw.vertex_sigma_m,
             surface,
+            space: self.space_map(),
         })
     }
 

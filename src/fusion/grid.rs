@@ -6,6 +6,7 @@
 //! world point `g · voxel_size_m`; block `b` holds voxels `8b … 8b + 7` on each axis.
 
 use super::pixels::measure;
+use super::space::{VoxelMask, MASK_WORDS};
 use super::{FusionConfig, FusionError};
 use crate::camera::{CameraError, Frame};
 use crate::geometry::{Point3, Vector3};
@@ -63,12 +64,17 @@ const UNOBSERVED: Voxel = Voxel {
 /// 512 voxels, x fastest.
 pub(crate) struct Block {
     pub voxels: [Voxel; BLOCK_VOXELS],
+    /// Voxels a ray crossed more than the truncation in front of a measured depth, bit
+    /// `local_index`: free space that has no SDF measurement (its pixel was not an object
+    /// pixel, or the voxel lies beyond the band).
+    pub seen_free: VoxelMask,
 }
 
 impl Block {
     fn new() -> Box<Self> {
         Box::new(Block {
             voxels: [UNOBSERVED; BLOCK_VOXELS],
+            seen_free: [0; MASK_WORDS],
         })
     }
 }
@@ -92,6 +98,9 @@ pub struct IntegrationStats {
     pub pixels_dropped: usize,
     /// Blocks newly allocated by this frame.
     pub blocks_allocated: usize,
+    /// Blocks in front of the band whose voxels this frame marked as seen free (no SDF is
+    /// stored there, only one bit per voxel).
+    pub free_blocks_marked: usize,
 }
 
 /// A probabilistic signed distance function on a sparse voxel grid (sec. III-A).
@@ -102,6 +111,8 @@ pub struct PsdfGrid {
     /// Key of each stored block, same order as `blocks`.
     keys: Vec<BlockKey>,
     index: HashMap<BlockKey, usize, KeyBuild>,
+    /// Seen-free bits of blocks that hold no SDF (in front of the band), by key.
+    free_only: HashMap<BlockKey, VoxelMask, KeyBuild>,
     frames: usize,
 }
 
@@ -124,6 +135,7 @@ impl PsdfGrid {
             blocks: Vec::new(),
             keys: Vec::new(),
             index: HashMap::default(),
+            free_only: HashMap::default(),
             frames: 0,
         })
     }
@@ -149,7 +161,10 @@ impl PsdfGrid {
         let key = std::mem::size_of::<BlockKey>();
         // The hash map stores key + index per bucket at a load factor of at most 7/8.
         let bucket = key + std::mem::size_of::<usize>() + 1;
-        self.blocks.len() * (block + key) + self.index.capacity() * bucket
+        let free_bucket = key + std::mem::size_of::<VoxelMask>() + 1;
+        self.blocks.len() * (block + key)
+            + self.index.capacity() * bucket
+            + self.free_only.capacity() * free_bucket
     }
 
     /// Fuses one frame (eq. 1): validates it, computes σ²_sens per object pixel, allocates
@@ -184,13 +199,88 @@ impl PsdfGrid {
             .enumerate()
             .filter(|(slot, _)| touched[*slot])
             .for_each(|(slot, block)| updater.update_block(keys[slot], block));
+        let free_blocks_marked = self.mark_free_in_front(frame, &updater, &touched);
         self.frames += 1;
         Ok(IntegrationStats {
             pixels_used: pixels.used,
             pixels_grazing: pixels.grazing,
             pixels_dropped: pixels.dropped,
             blocks_allocated,
+            free_blocks_marked,
         })
+    }
+
+    /// Marks seen-free voxels in the blocks between this frame's band and the camera, up to
+    /// `free_space_m` in front of it, without SDF storage: blocks swept from every touched
+    /// block towards the camera (its rays through one 16 mm block are within 2° of each
+    /// other at tabletop range, so the sweep covers them). Returns how many blocks outside
+    /// this frame's band gained a bit.
+    fn mark_free_in_front(&mut self, frame: &Frame, updater: &Updater, touched: &[bool]) -> usize {
+        let reach = self.config.free_space_m;
+        if reach <= 0.0 {
+            return 0;
+        }
+        let v = self.config.voxel_size_m;
+        let block_m = v * BLOCK_SIDE as f64;
+        let eye = Point3::from(frame.world_from_camera.translation.vector);
+        let step = 0.5 * block_m;
+        let steps = ((reach + self.config.truncation_m) / step).ceil() as usize;
+        let mut swept: HashSet<BlockKey, KeyBuild> = HashSet::default();
+        for (slot, key) in self.keys.iter().enumerate() {
+            if !touched[slot] {
+                continue;
+            }
+            // Widened by half a block: the space beside a silhouette, which only rays that
+            // missed the object crossed, lies next to the band, not in front of it.
+            let margin = 0.5 * block_m;
+            let lo = Point3::new(key[0] as f64, key[1] as f64, key[2] as f64) * block_m
+                - Vector3::repeat(margin);
+            let hi = lo + Vector3::repeat(block_m + 2.0 * margin);
+            let towards_eye = (eye - Point3::from((lo.coords + hi.coords) * 0.5))
+                .try_normalize(1e-9)
+                .unwrap_or_else(Vector3::zeros);
+            for k in 0..=steps {
+                let shift = towards_eye * (k as f64 * step);
+                let (a, b) = (
+                    block_of(&(lo + shift), block_m),
+                    block_of(&(hi + shift), block_m),
+                );
+                for bz in a[2]..=b[2] {
+                    for by in a[1]..=b[1] {
+                        for bx in a[0]..=b[0] {
+                            let candidate = [bx, by, bz];
+                            let in_band = self
+                                .index
+                                .get(&candidate)
+                                .is_some_and(|&s| touched.get(s).copied().unwrap_or(false));
+                            if !in_band {
+                                swept.insert(candidate);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        let mut candidates: Vec<BlockKey> = swept.into_iter().collect();
+        candidates.sort_unstable();
+        let marked: Vec<(BlockKey, VoxelMask)> = candidates
+            .into_par_iter()
+            .filter_map(|key| {
+                let mask = updater.free_mask(key);
+                mask.iter().any(|&w| w != 0).then_some((key, mask))
+            })
+            .collect();
+        let count = marked.len();
+        for (key, mask) in marked {
+            let target = match self.index.get(&key) {
+                Some(&slot) => &mut self.blocks[slot].seen_free,
+                None => self.free_only.entry(key).or_insert([0; MASK_WORDS]),
+            };
+            for (t, m) in target.iter_mut().zip(mask) {
+                *t |= m;
+            }
+        }
+        count
     }
 
     /// Sorted, unique keys of the blocks crossed by the segments `depth ± truncation` of
@@ -260,6 +350,40 @@ impl PsdfGrid {
                 g[2].rem_euclid(BLOCK_SIDE),
             )],
         )
+    }
+
+    /// Every key holding an SDF block or seen-free bits, sorted.
+    pub(crate) fn space_keys(&self) -> Vec<BlockKey> {
+        let mut keys: Vec<BlockKey> = self
+            .keys
+            .iter()
+            .chain(self.free_only.keys())
+            .copied()
+            .collect();
+        keys.sort_unstable();
+        keys.dedup();
+        keys
+    }
+
+    /// Known voxels (fused, or seen free) and occupied voxels (fused with d̄ ≤ 0) of block
+    /// `key`, one bit each; a fused voxel's state comes from its SDF, whatever the bits say.
+    pub(crate) fn block_states(&self, key: &BlockKey) -> (VoxelMask, VoxelMask) {
+        let mut known = self.free_only.get(key).copied().unwrap_or([0; MASK_WORDS]);
+        let mut occupied = [0u64; MASK_WORDS];
+        if let Some(block) = self.block(key) {
+            for (w, word) in known.iter_mut().enumerate() {
+                *word |= block.seen_free[w];
+            }
+            for (i, voxel) in block.voxels.iter().enumerate() {
+                if voxel.count > 0 {
+                    known[i / 64] |= 1 << (i % 64);
+                    if voxel.mean_m <= 0.0 {
+                        occupied[i / 64] |= 1 << (i % 64);
+                    }
+                }
+            }
+        }
+        (known, occupied)
     }
 
     /// The block stored under `key`.
@@ -411,6 +535,8 @@ struct Updater<'a> {
     width: i32,
     height: i32,
     truncation_m: f32,
+    min_depth_m: f32,
+    max_depth_m: f32,
     depth_m: &'a [f32],
     variance_m2: &'a [f32],
 }
@@ -449,13 +575,17 @@ impl<'a> Updater<'a> {
             width: k.width as i32,
             height: k.height as i32,
             truncation_m: config.truncation_m as f32,
+            min_depth_m: config.min_depth_m as f32,
+            max_depth_m: config.max_depth_m as f32,
             depth_m: &frame.depth.depth_m,
             variance_m2,
         }
     }
 
-    /// Eq. 1 for every voxel of one block that projects onto a usable pixel.
-    fn update_block(&self, key: BlockKey, block: &mut Block) {
+    /// Calls `visit(local index, pixel, depth of the pixel, camera z of the voxel)` for every
+    /// voxel of block `key` that projects onto a pixel with a depth in range.
+    #[inline]
+    fn for_each_voxel(&self, key: BlockKey, mut visit: impl FnMut(usize, usize, f32, f32)) {
         let r = &self.rotation_voxel;
         // Camera-frame position of the block's first voxel, in f64 to keep far-from-origin
         // blocks exact, then stepped in f32 (steps are a few millimetres).
@@ -470,7 +600,6 @@ impl<'a> Updater<'a> {
                 + r[row][2] as f64 * g0[2]
                 + self.translation[row] as f64) as f32
         });
-        let trunc = self.truncation_m;
         for z in 0..BLOCK_SIDE {
             for y in 0..BLOCK_SIDE {
                 let (zf, yf) = (z as f32, y as f32);
@@ -493,32 +622,61 @@ impl<'a> Updater<'a> {
                         continue;
                     }
                     let pixel = v as usize * self.width as usize + u as usize;
-                    let sensor_var = self.variance_m2[pixel];
-                    if sensor_var.is_nan() {
+                    let depth = self.depth_m[pixel];
+                    // NaN fails both.
+                    if !(depth >= self.min_depth_m && depth <= self.max_depth_m) {
                         continue;
                     }
-                    let sdf = self.depth_m[pixel] - pc[2];
-                    if sdf < -trunc {
-                        continue;
-                    }
-                    let measured = sdf.min(trunc);
-                    let voxel = &mut block.voxels[local_index(x, y, z)];
-                    if voxel.count == 0 {
-                        *voxel = Voxel {
-                            mean_m: measured,
-                            variance_m2: sensor_var,
-                            count: 1,
-                        };
-                    } else {
-                        // Eq. 1: precision-weighted mean, product-over-sum variance.
-                        let prior = voxel.variance_m2;
-                        let total = prior + sensor_var;
-                        voxel.mean_m = (voxel.mean_m * sensor_var + measured * prior) / total;
-                        voxel.variance_m2 = prior * sensor_var / total;
-                        voxel.count = voxel.count.saturating_add(1);
-                    }
+                    visit(local_index(x, y, z), pixel, depth, pc[2]);
                 }
             }
         }
+    }
+
+    /// Eq. 1 for every voxel of one block that projects onto a usable pixel; voxels more
+    /// than the truncation in front of any measured depth (object or not) are marked seen
+    /// free as well.
+    fn update_block(&self, key: BlockKey, block: &mut Block) {
+        let trunc = self.truncation_m;
+        let variance_m2 = self.variance_m2;
+        let Block { voxels, seen_free } = block;
+        self.for_each_voxel(key, |i, pixel, depth, z| {
+            let sdf = depth - z;
+            if sdf > trunc {
+                seen_free[i / 64] |= 1 << (i % 64);
+            }
+            let sensor_var = variance_m2[pixel];
+            if sensor_var.is_nan() || sdf < -trunc {
+                return;
+            }
+            let measured = sdf.min(trunc);
+            let voxel = &mut voxels[i];
+            if voxel.count == 0 {
+                *voxel = Voxel {
+                    mean_m: measured,
+                    variance_m2: sensor_var,
+                    count: 1,
+                };
+            } else {
+                // Eq. 1: precision-weighted mean, product-over-sum variance.
+                let prior = voxel.variance_m2;
+                let total = prior + sensor_var;
+                voxel.mean_m = (voxel.mean_m * sensor_var + measured * prior) / total;
+                voxel.variance_m2 = prior * sensor_var / total;
+                voxel.count = voxel.count.saturating_add(1);
+            }
+        });
+    }
+
+    /// The voxels of block `key` more than the truncation in front of a measured depth.
+    fn free_mask(&self, key: BlockKey) -> VoxelMask {
+        let trunc = self.truncation_m;
+        let mut mask = [0u64; MASK_WORDS];
+        self.for_each_voxel(key, |i, _, depth, z| {
+            if depth - z > trunc {
+                mask[i / 64] |= 1 << (i % 64);
+            }
+        });
+        mask
     }
 }

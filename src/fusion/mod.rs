@@ -30,9 +30,11 @@ mod mc_table;
 pub mod metrics;
 mod normals;
 mod pixels;
+mod space;
 
 pub use extract::{ExtractConfig, Extraction};
 pub use grid::{IntegrationStats, PsdfGrid, BLOCK_SIDE};
+pub use space::{SpaceMap, SpaceState};
 
 use crate::camera::{CameraError, Frame, NoiseModel};
 
@@ -75,6 +77,9 @@ pub struct FusionConfig {
     pub min_depth_m: f64,
     /// Depths further than this are ignored, metres.
     pub max_depth_m: f64,
+    /// How far in front of the truncation band each frame marks the voxels its rays
+    /// crossed as seen free (no SDF is stored there), metres; 0 = only the band.
+    pub free_space_m: f64,
 }
 
 impl Default for FusionConfig {
@@ -83,7 +88,9 @@ impl Default for FusionConfig {
     /// but those pixels weigh little in eq. 1) and a couple of voxels so marching
     /// cubes sees the zero crossing; it must stay below the thickness of thin parts (a
     /// spoon handle, a dustpan's pan, a cup's wall) because a view's band behind the
-    /// surface overwrites the other side's free space.
+    /// surface overwrites the other side's free space. Free space is marked 3 cm beyond
+    /// the band: the planner reads unknown space within 1 cm of a surface as possibly solid,
+    /// and 3 cm along a ray is still 1 cm along the normal at 70° incidence.
     fn default() -> Self {
         FusionConfig {
             voxel_size_m: 0.002,
@@ -91,6 +98,7 @@ impl Default for FusionConfig {
             noise: NoiseModel::d415(),
             min_depth_m: 0.1,
             max_depth_m: 2.0,
+            free_space_m: 0.03,
         }
     }
 }
@@ -108,6 +116,13 @@ impl FusionConfig {
         if !(t.is_finite() && t >= v && t <= 4.0 * BLOCK_SIDE as f64 * v) {
             return Err(FusionError::Config(format!(
                 "truncation_m = {t} must be between one voxel ({v}) and four blocks"
+            )));
+        }
+        let f = self.free_space_m;
+        if !(f.is_finite() && f >= 0.0 && f <= 4.0 * BLOCK_SIDE as f64 * v) {
+            return Err(FusionError::Config(format!(
+                "free_space_m = {f} must be between 0 and four blocks ({} m)",
+                4.0 * BLOCK_SIDE as f64 * v
             )));
         }
         if !(self.min_depth_m.is_finite()

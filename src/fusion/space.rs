@@ -72,7 +72,7 @@ impl std::fmt::Debug for SpaceMap {
 }
 
 fn bit(mask: &VoxelMask, i: usize) -> bool {
-    mask[i / 64] >> (i % 64) & 1 == 1
+    (mask[i / 64] >> (i % 64)) & 1 == 1
 }
 
 impl SpaceMap {
@@ -130,7 +130,11 @@ impl SpaceMap {
     /// nearest its centre (0 or 1). `None` for a non-finite or inverted box. Cost is one
     /// pass over the map's blocks, whatever the box's size.
     pub fn unknown_fraction(&self, min: &Point3, max: &Point3) -> Option<f64> {
-        if !(min.coords.iter().chain(max.coords.iter()).all(|c| c.is_finite())
+        if !(min
+            .coords
+            .iter()
+            .chain(max.coords.iter())
+            .all(|c| c.is_finite())
             && min.x <= max.x
             && min.y <= max.y
             && min.z <= max.z)
@@ -156,7 +160,10 @@ impl SpaceMap {
             let origin = key.map(|c| c as i64 * side);
             // The block's voxels inside the box, per axis (local coordinates).
             let range: [(i64, i64); 3] = std::array::from_fn(|a| {
-                ((lo[a] - origin[a]).max(0), (hi[a] - origin[a]).min(side - 1))
+                (
+                    (lo[a] - origin[a]).max(0),
+                    (hi[a] - origin[a]).min(side - 1),
+                )
             });
             if range.iter().any(|&(a, b)| b < a) {
                 continue;
@@ -183,7 +190,12 @@ impl SpaceMap {
         self.data
             .blocks
             .iter()
-            .map(|b| b.known.iter().map(|w| w.count_ones() as usize).sum::<usize>())
+            .map(|b| {
+                b.known
+                    .iter()
+                    .map(|w| w.count_ones() as usize)
+                    .sum::<usize>()
+            })
             .sum()
     }
 
