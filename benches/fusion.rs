@@ -1,5 +1,5 @@
 //! Fusion benchmarks: integrating one 1280×720 D415 frame of a cup on the table at 2 mm
-//! voxels (allocation included), extracting mesh + surface from four fused frames, and the
+//! voxels (allocation included; with and without seen-free marking), extracting mesh + surface from four fused frames, and the
 //! surface variation of the extracted points. `cargo bench --bench fusion`.
 
 use criterion::{criterion_group, criterion_main, Criterion};
@@ -32,6 +32,20 @@ fn benches(c: &mut Criterion) {
             black_box(grid.integrate(&frames[0]).expect("rendered frame is valid"))
         })
     });
+    // The same without seen-free marking: what marking free space in front of the band costs.
+    let band_only = FusionConfig {
+        free_space_m: 0.0,
+        ..config
+    };
+    c.bench_function(
+        "integrate 1280x720 cup frame, 2 mm voxels, band only",
+        |b| {
+            b.iter(|| {
+                let mut grid = PsdfGrid::new(band_only).expect("band-only config is valid");
+                black_box(grid.integrate(&frames[0]).expect("rendered frame is valid"))
+            })
+        },
+    );
     let mut grid = PsdfGrid::new(config).expect("default config is valid");
     for frame in &frames {
         grid.integrate(frame).expect("rendered frame is valid");
