@@ -15,8 +15,10 @@
 //!   than `truncation_m` behind the surface are left alone (they are occluded, not
 //!   observed).
 //! - The incidence angle θ of eq. 9 comes from the depth image itself (neighbouring pixels
-//!   back-projected, normal by cross product); pixels whose incidence the noise model
-//!   rejects are dropped and counted (see [`crate::camera::noise`]).
+//!   back-projected, normal by cross product). No pixel is dropped for its incidence: θ is
+//!   clamped just short of π/2, as the paper does, so grazing pixels give shape where
+//!   nothing better was measured and are outvoted where something was (see
+//!   [`crate::camera::noise`]); the sensor's own dropout near grazing stays the sensor's.
 //! - Marching cubes only runs in cells whose eight corners were all observed, so the mesh is
 //!   open where the cameras never looked (under the object, on the table) instead of
 //!   closing with invented faces at the edge of the truncation band.
@@ -26,10 +28,13 @@ mod grid;
 mod marching;
 mod mc_table;
 pub mod metrics;
+mod normals;
 mod pixels;
+mod space;
 
 pub use extract::{ExtractConfig, Extraction};
 pub use grid::{IntegrationStats, PsdfGrid, BLOCK_SIDE};
+pub use space::{SpaceMap, SpaceState};
 
 use crate::camera::{CameraError, Frame, NoiseModel};
 
@@ -72,15 +77,20 @@ pub struct FusionConfig {
     pub min_depth_m: f64,
     /// Depths further than this are ignored, metres.
     pub max_depth_m: f64,
+    /// How far in front of the truncation band each frame marks the voxels its rays
+    /// crossed as seen free (no SDF is stored there), metres; 0 = only the band.
+    pub free_space_m: f64,
 }
 
 impl Default for FusionConfig {
     /// 2 mm voxels for tabletop objects; truncation 3 voxels (6 mm). The truncation must
-    /// exceed the depth noise (≈ 0.4 mm at 0.5 m, up to ≈ 10 mm at the 70° incidence
-    /// limit, but those pixels weigh little in eq. 1) and a couple of voxels so marching
+    /// exceed the depth noise (≈ 0.4 mm at 0.5 m; ≈ 10 mm at 70° incidence and more beyond,
+    /// but those pixels weigh little in eq. 1) and a couple of voxels so marching
     /// cubes sees the zero crossing; it must stay below the thickness of thin parts (a
     /// spoon handle, a dustpan's pan, a cup's wall) because a view's band behind the
-    /// surface overwrites the other side's free space.
+    /// surface overwrites the other side's free space. Free space is marked 3 cm beyond
+    /// the band: the planner reads unknown space within 1 cm of a surface as possibly solid,
+    /// and 3 cm along a ray is still 1 cm along the normal at 70° incidence.
     fn default() -> Self {
         FusionConfig {
             voxel_size_m: 0.002,
@@ -88,6 +98,7 @@ impl Default for FusionConfig {
             noise: NoiseModel::d415(),
             min_depth_m: 0.1,
             max_depth_m: 2.0,
+            free_space_m: 0.03,
         }
     }
 }
@@ -105,6 +116,13 @@ impl FusionConfig {
         if !(t.is_finite() && t >= v && t <= 4.0 * BLOCK_SIDE as f64 * v) {
             return Err(FusionError::Config(format!(
                 "truncation_m = {t} must be between one voxel ({v}) and four blocks"
+            )));
+        }
+        let f = self.free_space_m;
+        if !(f.is_finite() && f >= 0.0 && f <= 4.0 * BLOCK_SIDE as f64 * v) {
+            return Err(FusionError::Config(format!(
+                "free_space_m = {f} must be between 0 and four blocks ({} m)",
+                4.0 * BLOCK_SIDE as f64 * v
             )));
         }
         if !(self.min_depth_m.is_finite()
