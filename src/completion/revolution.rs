@@ -23,6 +23,70 @@ const FIT_ROUNDS: usize = 3;
 const FIT_TRIM: f64 = 2.5;
 /// Fewest points for a circle fit worth trusting.
 const MIN_FIT_POINTS: usize = 12;
+/// The observed normals re-aim the axis only within this angle of the keypoints' axis, and
+/// only when they are clearly planar (smallest eigenvalue of their scatter below this
+/// fraction of the middle one): the normals of a surface of revolution all meet its axis,
+/// so on a cylinder-like body they are perpendicular to it. The limit is wide because a
+/// keypoint lifted from one view can be far off the axis (a cup's `top` lands on the inner
+/// back wall, its `bottom` on the front: 60° off on the PCL mug); the keypoints still give
+/// the axis's sign and the body's extent.
+const NORMAL_AXIS_MAX_RAD: f64 = 75.0 * std::f64::consts::PI / 180.0;
+const NORMAL_AXIS_PLANARITY: f64 = 0.4;
+/// Faces within this angle of the axis (a base, a cap) say nothing about its direction.
+const CAP_FACE_RAD: f64 = 45.0 * std::f64::consts::PI / 180.0;
+
+/// The direction least represented in the area-weighted normals of the faces whose corners
+/// all satisfy `use_vertex`, ignoring faces facing along `d` (caps); `None` when the normals
+/// do not pin it down or it is too far from `d`.
+fn axis_from_normals(
+    mesh: &TriMesh,
+    use_vertex: &[bool],
+    d: &Vector3,
+) -> Result<(Vector3, f64), String> {
+    let (first, _) = normal_scatter_axis(mesh, use_vertex, d, d)?;
+    normal_scatter_axis(mesh, use_vertex, &first, d)
+}
+
+/// One pass of [`axis_from_normals`]: caps are judged against `cap_axis`, the angle and
+/// sign against the keypoints' `d`.
+fn normal_scatter_axis(
+    mesh: &TriMesh,
+    use_vertex: &[bool],
+    cap_axis: &Vector3,
+    d: &Vector3,
+) -> Result<(Vector3, f64), String> {
+    let mut scatter = Matrix3::zeros();
+    for (t, tri) in mesh.triangles.iter().enumerate() {
+        if !tri.iter().all(|&v| use_vertex[v as usize]) {
+            continue;
+        }
+        let n = mesh.triangle_normal(t);
+        if n.dot(cap_axis).abs() > CAP_FACE_RAD.cos() {
+            continue;
+        }
+        scatter += n * n.transpose() * mesh.triangle_area_m2(t);
+    }
+    let eigen = nalgebra::SymmetricEigen::new(scatter);
+    let mut order = [0usize, 1, 2];
+    order.sort_by(|&a, &b| eigen.eigenvalues[a].total_cmp(&eigen.eigenvalues[b]));
+    let (small, middle) = (eigen.eigenvalues[order[0]], eigen.eigenvalues[order[1]]);
+    if !(middle > 0.0 && small < NORMAL_AXIS_PLANARITY * middle) {
+        return Err(format!(
+            "observed normals not planar enough to re-aim the axis (eigenvalue ratio {:.2})",
+            small / middle
+        ));
+    }
+    let axis = eigen.eigenvectors.column(order[0]).into_owned().normalize();
+    let axis = if axis.dot(d) < 0.0 { -axis } else { axis };
+    let angle = axis.dot(d).clamp(-1.0, 1.0).acos();
+    if angle > NORMAL_AXIS_MAX_RAD {
+        return Err(format!(
+            "observed normals point to an axis {:.0}° from the keypoints': kept the keypoints'",
+            angle.to_degrees()
+        ));
+    }
+    Ok((axis, angle))
+}
 
 /// Algebraic (Kåsa) circle fit: centre and radius of `xy`, least squares on
 /// x² + y² + D x + E y + F = 0.
@@ -101,6 +165,23 @@ pub(super) fn revolve(
     }
     let mut d = (b - a) / length;
     let mut notes = Vec::new();
+    // A ball around the link, not a slab along it: the keypoints' direction may be off.
+    let middle = a + (b - a) * 0.5;
+    let near_link: Vec<bool> = observed
+        .vertices
+        .iter()
+        .map(|p| (p - middle).norm() <= (0.5 + AXIAL_MARGIN) * length)
+        .collect();
+    match axis_from_normals(observed, &near_link, &d) {
+        Ok((axis, angle)) => {
+            notes.push(format!(
+                "axis re-aimed by the observed normals ({:.1}° from the keypoints')",
+                angle.to_degrees()
+            ));
+            d = axis;
+        }
+        Err(why) => notes.push(why),
+    }
     if let Some(plane) = support {
         let cos = d.dot(&plane.normal);
         if cos.abs() >= UPRIGHT_SNAP_RAD.cos() {
@@ -212,6 +293,20 @@ pub(super) fn revolve(
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn observed_normals_re_aim_a_tilted_keypoint_axis() {
+        // Only the half of a cylinder facing +x, as one view sees it.
+        let full = crate::grasp::analytic::cylinder_on_table(0.04, 0.1, 64);
+        let half: Vec<bool> = full.vertices.iter().map(|p| p.x > -1e-9).collect();
+        let tilted = Vector3::new(0.42, 0.0, 0.91).normalize();
+        let (axis, angle) = axis_from_normals(&full, &half, &tilted).expect("re-aimed");
+        assert!(angle < NORMAL_AXIS_MAX_RAD);
+        assert!(axis.z > 0.0 && axis.dot(&Vector3::z()) > 0.1f64.to_radians().cos(), "{axis:?}");
+        assert!((angle - tilted.z.acos()).abs() < 1e-3);
+        let far_off = Vector3::new(1.0, 0.0, 0.05).normalize();
+        assert!(axis_from_normals(&full, &half, &far_off).is_err());
+    }
 
     #[test]
     fn circle_fit_recovers_centre_and_radius_from_a_half_arc_with_outliers() {
