@@ -19,8 +19,14 @@ use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion}
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
 
-const DATA: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/rgbd/pcl_table_scene_mug");
-const FIXTURE: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/tests/fixtures/pcl_mug/fixture.json");
+const DATA: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/../shared/data/rgbd/pcl_table_scene_mug"
+);
+const FIXTURE: &str = concat!(
+    env!("CARGO_MANIFEST_DIR"),
+    "/tests/fixtures/pcl_mug/fixture.json"
+);
 const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
 
 #[derive(serde::Deserialize)]
@@ -69,7 +75,10 @@ fn fit_plane(points: &[Point3]) -> (Point3, Vector3) {
         let i = eigen.eigenvalues.imin();
         let normal = eigen.eigenvectors.column(i).into_owned().normalize();
         result = (Point3::from(centroid), normal);
-        let mut residuals: Vec<f64> = points.iter().map(|p| (p.coords - centroid).dot(&normal).abs()).collect();
+        let mut residuals: Vec<f64> = points
+            .iter()
+            .map(|p| (p.coords - centroid).dot(&normal).abs())
+            .collect();
         residuals.sort_by(f64::total_cmp);
         let limit = 3.0 * residuals[residuals.len() / 2];
         kept = points
@@ -89,8 +98,10 @@ fn pcl_mug_frame() -> Option<(Frame, String)> {
         eprintln!("skipping: {} not found", dir.display());
         return None;
     }
-    let fixture: Fixture = serde_json::from_str(&std::fs::read_to_string(FIXTURE).unwrap()).unwrap();
-    let camera: Camera = serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
+    let fixture: Fixture =
+        serde_json::from_str(&std::fs::read_to_string(FIXTURE).unwrap()).unwrap();
+    let camera: Camera =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
     let intrinsics = Intrinsics {
         width: camera.width,
         height: camera.height,
@@ -112,7 +123,8 @@ fn pcl_mug_frame() -> Option<(Frame, String)> {
     for y in 0..camera.height {
         for x in 0..camera.width {
             let (fx, fy) = (x as f64, y as f64);
-            if inside(&fixture.table_region_px, fx, fy) && !inside(&fixture.mug_polygon_px, fx, fy) {
+            if inside(&fixture.table_region_px, fx, fy) && !inside(&fixture.mug_polygon_px, fx, fy)
+            {
                 table_points.extend(point_at(x, y));
             }
         }
@@ -164,7 +176,11 @@ fn pcl_mug_frame() -> Option<(Frame, String)> {
 }
 
 fn class(name: &str) -> ClassDef {
-    ModelStore::open(Path::new(MODELS)).unwrap().classes().unwrap()[name].clone()
+    ModelStore::open(Path::new(MODELS))
+        .unwrap()
+        .classes()
+        .unwrap()[name]
+        .clone()
 }
 
 fn perceive(frame: &Frame, class: &ClassDef) -> Perception {
@@ -196,7 +212,11 @@ fn one_real_view_gives_a_mug_whose_far_side_exists() {
     };
     let class = class(&class_name);
     let perception = perceive(&frame, &class);
-    assert!(perception.keypoints.missing.is_empty(), "{:?}", perception.keypoints);
+    assert!(
+        perception.keypoints.missing.is_empty(),
+        "{:?}",
+        perception.keypoints
+    );
     let completion = perception.completion.as_ref().unwrap();
     let axis = completion
         .applied
@@ -242,13 +262,29 @@ fn one_real_view_gives_a_mug_whose_far_side_exists() {
         far.len()
     );
     for a in &completion.applied {
-        println!("  {} {}: +{} triangles; {}", a.kind, a.link, a.triangles_added, a.note);
+        println!(
+            "  {} {}: +{} triangles; {}",
+            a.kind, a.link, a.triangles_added, a.note
+        );
     }
-    assert!(far.len() > 300, "the far side has {} completed points", far.len());
+    assert!(
+        far.len() > 300,
+        "the far side has {} completed points",
+        far.len()
+    );
     // What the view saw of the back is the inner wall, through the opening.
-    assert!(far.len() > observed_far, "the far side was mostly seen, not completed");
-    assert!((r_far - r_near).abs() < 0.004, "radius back {r_far} vs front {r_near}");
-    assert!((0.03..0.06).contains(&fitted), "fitted radius {fitted} m is not a mug's");
+    assert!(
+        far.len() > observed_far,
+        "the far side was mostly seen, not completed"
+    );
+    assert!(
+        (r_far - r_near).abs() < 0.004,
+        "radius back {r_far} vs front {r_near}"
+    );
+    assert!(
+        (0.03..0.06).contains(&fitted),
+        "fitted radius {fitted} m is not a mug's"
+    );
 }
 
 /// Plans `task` on the completed single-view mug; returns the report and the body's axis.
@@ -310,7 +346,9 @@ fn pouring_from_one_real_view_grasps_the_handle() {
     let body = axis.fitted_radius_m.unwrap();
     let best = report.output.grasps.first().expect("a pour grasp");
     assert!(
-        best.contacts.iter().any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
+        best.contacts
+            .iter()
+            .any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
         "no contact on the handle: {:?}",
         best.contacts
     );
@@ -325,7 +363,9 @@ fn a_handover_from_one_real_view_grasps_the_body() {
     let body = axis.fitted_radius_m.unwrap();
     let best = report.output.grasps.first().expect("a handover grasp");
     assert!(
-        best.contacts.iter().all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
+        best.contacts
+            .iter()
+            .all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
         "a contact is off the body: {:?}",
         best.contacts
     );

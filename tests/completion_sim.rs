@@ -45,7 +45,12 @@ fn perceive(scene: &Scene, views: usize, completion: bool) -> Perception {
     .unwrap()
 }
 
-fn split(surface: &Surface) -> (Vec<keygrasp::geometry::Point3>, Vec<keygrasp::geometry::Point3>) {
+fn split(
+    surface: &Surface,
+) -> (
+    Vec<keygrasp::geometry::Point3>,
+    Vec<keygrasp::geometry::Point3>,
+) {
     let pick = |want| {
         surface
             .points
@@ -83,7 +88,10 @@ fn measure(scene: &Scene, views: usize) -> (SplitMetrics, SplitMetrics, Percepti
     );
     if let Some(c) = &on.completion {
         for a in &c.applied {
-            println!("  {} {}: +{} triangles; {}", a.kind, a.link, a.triangles_added, a.note);
+            println!(
+                "  {} {}: +{} triangles; {}",
+                a.kind, a.link, a.triangles_added, a.note
+            );
         }
     }
     (without, with, on)
@@ -97,7 +105,10 @@ fn check_flags_and_uncertainty(p: &Perception) {
     assert_eq!(s.completed_count(), completion.surface.len());
     for (c, o) in s.uncertainty_m.iter().zip(&s.origin) {
         if *o == PointOrigin::Completed {
-            assert!(*c >= 0.5 * c_max - 1e-12 && *c <= 0.9 * c_max + 1e-12, "c_i {c}");
+            assert!(
+                *c >= 0.5 * c_max - 1e-12 && *c <= 0.9 * c_max + 1e-12,
+                "c_i {c}"
+            );
         }
     }
     for p in &completion.mesh.vertices {

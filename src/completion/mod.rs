@@ -33,9 +33,9 @@
 
 mod assemble;
 pub mod metrics;
-mod space;
 mod mirror;
 mod revolution;
+mod space;
 mod support;
 
 pub use revolution::UPRIGHT_SNAP_RAD;

@@ -117,7 +117,11 @@ fn robust_circle(xy: &[(f64, f64)], floor_m: f64) -> Option<((f64, f64), f64, us
         let mid = residuals.len() / 2;
         let (_, median, _) = residuals.select_nth_unstable_by(mid, f64::total_cmp);
         let limit = (FIT_TRIM * *median).max(floor_m);
-        kept = xy.iter().copied().filter(|p| residual(p) <= limit).collect();
+        kept = xy
+            .iter()
+            .copied()
+            .filter(|p| residual(p) <= limit)
+            .collect();
         if kept.len() < MIN_FIT_POINTS {
             return None;
         }
@@ -302,7 +306,10 @@ mod tests {
         let tilted = Vector3::new(0.42, 0.0, 0.91).normalize();
         let (axis, angle) = axis_from_normals(&full, &half, &tilted).expect("re-aimed");
         assert!(angle < NORMAL_AXIS_MAX_RAD);
-        assert!(axis.z > 0.0 && axis.dot(&Vector3::z()) > 0.1f64.to_radians().cos(), "{axis:?}");
+        assert!(
+            axis.z > 0.0 && axis.dot(&Vector3::z()) > 0.1f64.to_radians().cos(),
+            "{axis:?}"
+        );
         assert!((angle - tilted.z.acos()).abs() < 1e-3);
         let far_off = Vector3::new(1.0, 0.0, 0.05).normalize();
         assert!(axis_from_normals(&full, &half, &far_off).is_err());

@@ -11,7 +11,9 @@ const MAX_VOXELS: f64 = 4.0e6;
 /// measured surface are updated, so this counts unseen space and empty space far from any
 /// surface alike: an upper bound on what is truly unknown. NaN when `points` is empty.
 pub fn unknown_fraction(grid: &PsdfGrid, points: &[Point3]) -> f64 {
-    let finite = points.iter().filter(|p| p.coords.iter().all(|c| c.is_finite()));
+    let finite = points
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()));
     let (mut lo, mut hi) = ([f64::INFINITY; 3], [f64::NEG_INFINITY; 3]);
     for p in finite {
         for a in 0..3 {
@@ -23,7 +25,9 @@ pub fn unknown_fraction(grid: &PsdfGrid, points: &[Point3]) -> f64 {
         return f64::NAN;
     }
     let voxel = grid.config().voxel_size_m;
-    let cells: Vec<f64> = (0..3).map(|a| ((hi[a] - lo[a]) / voxel).ceil() + 1.0).collect();
+    let cells: Vec<f64> = (0..3)
+        .map(|a| ((hi[a] - lo[a]) / voxel).ceil() + 1.0)
+        .collect();
     let total = cells.iter().product::<f64>();
     let stride = (total / MAX_VOXELS).cbrt().ceil().max(1.0) as usize;
     let start: Vec<i32> = (0..3).map(|a| (lo[a] / voxel).floor() as i32).collect();

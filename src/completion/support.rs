@@ -26,7 +26,9 @@ fn convex_hull(mut points: Vec<(f64, f64)>) -> Vec<(f64, f64)> {
             Box::new(points.iter().rev())
         };
         for &p in iter {
-            while hull.len() >= start + 2 && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0 {
+            while hull.len() >= start + 2
+                && cross(hull[hull.len() - 2], hull[hull.len() - 1], p) <= 0.0
+            {
                 hull.pop();
             }
             hull.push(p);
@@ -46,7 +48,11 @@ fn inside_convex(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
 
 /// Closes the footprint of `observed` and the completed surface so far on `plane`; returns
 /// (triangles added, note).
-pub(super) fn close_base(assembler: &mut Assembler, observed: &TriMesh, plane: &Plane) -> (usize, String) {
+pub(super) fn close_base(
+    assembler: &mut Assembler,
+    observed: &TriMesh,
+    plane: &Plane,
+) -> (usize, String) {
     let band = CONTACT_BAND_RADII * assembler.covered_radius_m();
     let all: Vec<Point3> = observed
         .vertices
@@ -59,7 +65,11 @@ pub(super) fn close_base(assembler: &mut Assembler, observed: &TriMesh, plane: &
         .map(|p| plane.signed_distance_m(p))
         .fold(f64::INFINITY, f64::min);
     let n: Vector3 = plane.normal.into_inner();
-    let helper = if n.x.abs() < 0.9 { Vector3::x() } else { Vector3::y() };
+    let helper = if n.x.abs() < 0.9 {
+        Vector3::x()
+    } else {
+        Vector3::y()
+    };
     let e1 = n.cross(&helper).normalize();
     let e2 = n.cross(&e1);
     let origin = Point3::from(n * plane.offset_m);
@@ -82,19 +92,36 @@ pub(super) fn close_base(assembler: &mut Assembler, observed: &TriMesh, plane: &
     }
     let hull = convex_hull(footprint);
     if hull.len() < 3 {
-        return (0, "the footprint on the support plane is degenerate: no base".into());
+        return (
+            0,
+            "the footprint on the support plane is degenerate: no base".into(),
+        );
     }
     let cell = assembler.covered_radius_m();
-    let (min_u, max_u) = hull.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.0), hi.max(p.0)));
-    let (min_v, max_v) = hull.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| (lo.min(p.1), hi.max(p.1)));
+    let (min_u, max_u) = hull
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.0), hi.max(p.0))
+        });
+    let (min_v, max_v) = hull
+        .iter()
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), p| {
+            (lo.min(p.1), hi.max(p.1))
+        });
     let at = |u: f64, v: f64| origin + e1 * u + e2 * v;
     let mut batch = Vec::new();
-    let (nu, nv) = (((max_u - min_u) / cell).ceil() as usize, ((max_v - min_v) / cell).ceil() as usize);
+    let (nu, nv) = (
+        ((max_u - min_u) / cell).ceil() as usize,
+        ((max_v - min_v) / cell).ceil() as usize,
+    );
     for i in 0..nu {
         for j in 0..nv {
             let (u0, v0) = (min_u + i as f64 * cell, min_v + j as f64 * cell);
             let (u1, v1) = (u0 + cell, v0 + cell);
-            if ![(u0, v0), (u1, v0), (u0, v1), (u1, v1)].iter().all(|&c| inside_convex(&hull, c)) {
+            if ![(u0, v0), (u1, v0), (u0, v1), (u1, v1)]
+                .iter()
+                .all(|&c| inside_convex(&hull, c))
+            {
                 continue;
             }
             // e1 × e2 = n, so (00, 11, 10) winds to face -n, into the table.
@@ -106,7 +133,10 @@ pub(super) fn close_base(assembler: &mut Assembler, observed: &TriMesh, plane: &
     let added = assembler.offer(&batch);
     (
         added,
-        format!("footprint of {} hull corners closed on the plane ({offered} cells offered)", hull.len()),
+        format!(
+            "footprint of {} hull corners closed on the plane ({offered} cells offered)",
+            hull.len()
+        ),
     )
 }
 
@@ -116,7 +146,14 @@ mod tests {
 
     #[test]
     fn hull_of_a_square_with_inner_points_is_its_corners() {
-        let points = vec![(0.0, 0.0), (1.0, 0.0), (1.0, 1.0), (0.0, 1.0), (0.5, 0.5), (0.2, 0.7)];
+        let points = vec![
+            (0.0, 0.0),
+            (1.0, 0.0),
+            (1.0, 1.0),
+            (0.0, 1.0),
+            (0.5, 0.5),
+            (0.2, 0.7),
+        ];
         let hull = convex_hull(points);
         assert_eq!(hull.len(), 4);
         assert!(inside_convex(&hull, (0.5, 0.5)));

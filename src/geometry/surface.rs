@@ -26,7 +26,9 @@ pub enum SurfaceError {
 }
 
 /// Where a surface point comes from.
-#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize)]
+#[derive(
+    Debug, Clone, Copy, Default, PartialEq, Eq, Hash, serde::Serialize, serde::Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum PointOrigin {
     /// Extracted from the fused field: a camera saw it.

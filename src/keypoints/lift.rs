@@ -38,7 +38,10 @@ fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64
     let k = &frame.intrinsics;
     let (x, y) = (u.round(), v.round());
     if !(x >= 0.0 && y >= 0.0 && x < k.width as f64 && y < k.height as f64) {
-        return Err(format!("pixel ({u:.1}, {v:.1}) is outside the {}×{} image", k.width, k.height));
+        return Err(format!(
+            "pixel ({u:.1}, {v:.1}) is outside the {}×{} image",
+            k.width, k.height
+        ));
     }
     let (x, y) = (x as i64, y as i64);
     let r = config.window_radius_px as i64;
@@ -60,7 +63,11 @@ fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64
             depths.len(),
             2 * r + 1,
             2 * r + 1,
-            if frame.mask.is_some() { " on the mask" } else { "" },
+            if frame.mask.is_some() {
+                " on the mask"
+            } else {
+                ""
+            },
             config.min_valid
         ));
     }
@@ -84,14 +91,19 @@ pub fn lift_single_view(
         if result.keypoints.contains_key(name) || result.missing.contains(name) {
             continue;
         }
-        if let Some(p) = given_3d.get(name).filter(|p| p.coords.iter().all(|c| c.is_finite())) {
+        if let Some(p) = given_3d
+            .get(name)
+            .filter(|p| p.coords.iter().all(|c| c.is_finite()))
+        {
             result.keypoints.insert(name.clone(), *p);
             continue;
         }
         let detection = frame
             .keypoints_2d
             .iter()
-            .filter(|k| k.name == *name && k.confidence >= config.min_confidence && k.confidence <= 1.0)
+            .filter(|k| {
+                k.name == *name && k.confidence >= config.min_confidence && k.confidence <= 1.0
+            })
             .filter(|k| k.u.is_finite() && k.v.is_finite())
             .max_by(|a, b| a.confidence.total_cmp(&b.confidence));
         let Some(detection) = detection else {
@@ -107,7 +119,9 @@ pub fn lift_single_view(
                 why,
             }
         })?;
-        let in_camera = frame.intrinsics.backproject(detection.u, detection.v, depth);
+        let in_camera = frame
+            .intrinsics
+            .backproject(detection.u, detection.v, depth);
         result
             .keypoints
             .insert(name.clone(), frame.world_from_camera * in_camera);

@@ -19,8 +19,8 @@ use crate::completion::{complete, Completion, CompletionConfig, CompletionError}
 use crate::fusion::{ExtractConfig, Extraction, FusionConfig, FusionError, PsdfGrid};
 use crate::geometry::{Plane, TriMesh};
 use crate::keypoints::{
-    lift_single_view, triangulate, ClassDef, KeypointError, Keypoints3d, LiftConfig,
-    Triangulation, TriangulationConfig,
+    lift_single_view, triangulate, ClassDef, KeypointError, Keypoints3d, LiftConfig, Triangulation,
+    TriangulationConfig,
 };
 
 /// Why perception failed.

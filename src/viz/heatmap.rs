@@ -210,9 +210,8 @@ pub fn render_heatmap_with_origin(
             colour = colour.map(|c| (c as f64 * shade).round() as u8);
         }
         if origin.is_some_and(|o| o[i] == PointOrigin::Completed) {
-            colour = colour.map(|c| {
-                (c as f64 + (255.0 - c as f64) * COMPLETED_PALENESS).round() as u8
-            });
+            colour =
+                colour.map(|c| (c as f64 + (255.0 - c as f64) * COMPLETED_PALENESS).round() as u8);
         }
         view.draw_point(p, radius_px, colour, true);
     }
