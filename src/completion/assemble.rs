@@ -182,7 +182,7 @@ pub(super) fn sample_completed(
     config: &CompletionConfig,
 ) -> Surface {
     let area = mesh.area_m2();
-    if mesh.triangles.is_empty() || !(area > 0.0) {
+    if mesh.triangles.is_empty() || area.is_nan() || area <= 0.0 {
         return Surface::default();
     }
     let spacing = config.point_spacing_m;

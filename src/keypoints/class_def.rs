@@ -237,8 +237,7 @@ impl ClassDef {
             }
             let bad = |why: String| KeypointError::BadSymmetry {
                 class: self.name.clone(),
-                from: symmetry.from.clone(),
-                to: symmetry.to.clone(),
+                link: format!("{:?} -> {:?}", symmetry.from, symmetry.to),
                 why,
             };
             if self.symmetry_link(symmetry).is_none() {

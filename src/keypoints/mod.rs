@@ -104,14 +104,12 @@ pub enum KeypointError {
         why: String,
     },
     /// A completion symmetry is inconsistent (not on a class link, listed twice).
-    #[error("class {class:?}: completion symmetry {from:?} -> {to:?}: {why}")]
+    #[error("class {class:?}: completion symmetry {link}: {why}")]
     BadSymmetry {
         /// The class.
         class: String,
-        /// The link's reference keypoint.
-        from: String,
-        /// The link's other keypoint.
-        to: String,
+        /// The symmetry's link, `"from" -> "to"`.
+        link: String,
         /// What is wrong.
         why: String,
     },
