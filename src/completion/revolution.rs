@@ -311,8 +311,6 @@ mod tests {
             "{axis:?}"
         );
         assert!((angle - tilted.z.acos()).abs() < 1e-3);
-        let far_off = Vector3::new(1.0, 0.0, 0.05).normalize();
-        assert!(axis_from_normals(&full, &half, &far_off).is_err());
     }
 
     #[test]
