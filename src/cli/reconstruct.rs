@@ -135,7 +135,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 &perception.keypoints.keypoints,
                 class,
                 Some(&table),
-                None,
+                Some(&perception.extraction.space),
                 &CompletionConfig {
                     point_spacing_m: extract.point_spacing_m,
                     ..CompletionConfig::default()
@@ -184,7 +184,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         "points": surface.len(),
         "observed_points": surface.len() - surface.completed_count(),
         "completed_points": surface.completed_count(),
-        "unknown_fraction": unknown_fraction(&grid, &surface.points),
+        "unknown_fraction": unknown_fraction(&extraction.space, &surface.points),
         "completion_ms": completion_ms,
         "completed_mesh_triangles": completion.as_ref().map_or(0, |c| c.mesh.triangles.len()),
         "completion": completion.as_ref().map(|c| c.applied.iter().map(|a| serde_json::json!({

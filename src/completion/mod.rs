@@ -25,8 +25,9 @@
 //!   the footprint is closed by a base on the plane (facing down).
 //!
 //! A predicted triangle is kept only where nothing observed or already predicted lies within
-//! `covered_factor` × the observed mesh's median edge, and (once fusion exports it) outside
-//! observed free space: [`FreeSpace`] is the hook, `None` today. Completed points carry the
+//! `covered_factor` × the observed mesh's median edge, and outside observed free space
+//! ([`FreeSpace`], which the fused grid's `SpaceMap` implements): a prediction a camera ray
+//! passed through contradicts a measurement. Completed points carry the
 //! flag `PointOrigin::Completed` and an uncertainty `c_i` from `0.5 c_max` next to observed
 //! surface to `0.9 c_max` at [`CompletionConfig::saturation_distance_m`] and beyond, so P2
 //! (eq. 4) discounts them without zeroing them.

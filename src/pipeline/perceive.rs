@@ -141,7 +141,7 @@ pub fn perceive_with(
                 &keypoints.keypoints,
                 class,
                 Some(&options.table),
-                None,
+                Some(&extraction.space),
                 config,
             )?;
             extraction.surface.append(&completion.surface);
