@@ -41,6 +41,14 @@ pub struct Args {
     /// Gripper file.
     #[arg(long, default_value = "models/grippers/panda_hand.json")]
     gripper: PathBuf,
+    /// Also judge every grasp in a rigid-body engine (rapier3d: close at the gripper's force,
+    /// lift 10 cm, hold): stability is then the engine's verdict, and the report compares
+    /// it with the quasi-static judge's.
+    #[arg(long)]
+    physics: bool,
+    /// Hold time of the engine's trial, seconds (the paper's is 10).
+    #[arg(long, default_value_t = 10.0, requires = "physics")]
+    physics_hold_s: f64,
 }
 
 /// (class, task, variable, value × 1000) of a sweep point.
@@ -73,6 +81,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         gripper.flange_from_tcp()?,
     );
     let mut bench = Bench::new(&registry, &gripper, &reach);
+    if args.physics {
+        bench.physics = Some(keygrasp::eval::physics::PhysicsConfig {
+            hold_s: args.physics_hold_s,
+            ..Default::default()
+        });
+    }
     if args.full_res {
         bench.render = keygrasp::sim::RenderConfig::default();
     }

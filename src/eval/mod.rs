@@ -5,6 +5,9 @@
 //!   whether the true contacts carry the true mass ([`hold`] documents the force model).
 //! - [`suitability`]: the paper's visual "does it meet the task criteria" replaced by the
 //!   ground-truth part labels of `sim::task_region`.
+//! - [`physics`]: the same trial simulated in a rigid-body engine (rapier3d): close at the
+//!   gripper's force, lift 10 cm, hold 10 s. When it runs, its verdict is the one Table I
+//!   reports, and [`agreement`] compares the two judges grasp by grasp.
 //! - [`protocol`]: the trials of Table I and Fig. 5 and the H3 sweep; [`report`] lays them
 //!   out like Table I with the paper's figures beside ours.
 //!
@@ -13,8 +16,10 @@
 //! suitability is decided from part labels and a 5 mm hand footprint margin rather than by
 //! eye. A trial whose planner returns no grasp counts as a failure (unstable, unsuitable).
 
+pub mod agreement;
 pub mod hold;
 pub mod judge;
+pub mod physics;
 pub mod protocol;
 pub mod report;
 pub mod suitability;
@@ -64,4 +69,7 @@ pub enum EvalError {
     /// A scene could not be built.
     #[error("scene: {0}")]
     Sim(#[from] crate::sim::SimError),
+    /// The physics judge could not be set up.
+    #[error("{0}")]
+    Physics(#[from] physics::PhysicsError),
 }

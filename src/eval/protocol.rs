@@ -10,6 +10,7 @@
 //! model still uses the D415's focal length (eq. 7–8).
 
 use super::judge::{Judge, JudgeConfig, Verdict};
+use super::physics::{PhysicsConfig, PhysicsJudge, PhysicsVerdict, RigidObject};
 use super::suitability::suitability;
 use super::EvalError;
 use crate::camera::Intrinsics;
@@ -68,8 +69,13 @@ pub struct ModelTrial {
     pub planning_failure: Option<String>,
     /// The judge's verdict on the best grasp, if there was one.
     pub verdict: Option<Verdict>,
-    /// True when the grasp lifts and holds.
+    /// True when the grasp lifts and holds: the physics engine's verdict when it ran, else
+    /// the quasi-static judge's.
     pub stable: bool,
+    /// The physics engine's verdict on the same grasp, when the engine ran.
+    pub physics: Option<PhysicsVerdict>,
+    /// Wall time of the engine's trial of this grasp, milliseconds.
+    pub physics_ms: Option<f64>,
     /// Task suitability of the grasp (task → suitable), filled for stable grasps.
     pub suits: BTreeMap<String, bool>,
     /// Why each task's criteria failed.
@@ -107,6 +113,8 @@ pub struct Bench<'a> {
     pub planner: PlannerConfig,
     /// Judge settings.
     pub judge: JudgeConfig,
+    /// Settings of the physics engine's judge; `None` runs the quasi-static judge alone.
+    pub physics: Option<PhysicsConfig>,
     /// Render settings.
     pub render: RenderConfig,
 }
@@ -120,6 +128,7 @@ impl<'a> Bench<'a> {
             reach,
             planner: PlannerConfig::default(),
             judge: JudgeConfig::default(),
+            physics: None,
             render: eval_render_config(),
         }
     }
@@ -212,6 +221,15 @@ impl Bench<'_> {
             .table
             .unwrap_or_else(Plane::table_z0);
         let judge = Judge::new(object, &table, self.gripper, self.judge.clone())?;
+        let engine = match &self.physics {
+            None => None,
+            Some(config) => Some(PhysicsJudge::new(
+                RigidObject::from_sim(object)?,
+                &table,
+                self.gripper,
+                config.clone(),
+            )?),
+        };
         // Indexed once for every model planned on this capture.
         let extraction = &perceived.perception.extraction;
         let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table);
@@ -237,6 +255,8 @@ impl Bench<'_> {
                 planning_failure: None,
                 verdict: None,
                 stable: false,
+                physics: None,
+                physics_ms: None,
                 suits: BTreeMap::new(),
                 suit_reasons: BTreeMap::new(),
             };
@@ -269,6 +289,13 @@ impl Bench<'_> {
             if let Some(g) = best {
                 let verdict = judge.judge(&g.world_from_tcp, g.width_m);
                 trial.stable = verdict.holds();
+                if let Some(engine) = &engine {
+                    let started = std::time::Instant::now();
+                    let physics = engine.judge(&g.world_from_tcp, g.width_m);
+                    trial.physics_ms = Some(started.elapsed().as_secs_f64() * 1e3);
+                    trial.stable = physics.held();
+                    trial.physics = Some(physics);
+                }
                 if trial.stable {
                     for task in tasks {
                         let s =

@@ -1,6 +1,7 @@
 //! Table I / Fig. 5 / H3 figures from trials, with the paper's numbers beside ours, and the
 //! "where we fall short" list computed from the numbers against issue 5's targets.
 
+pub use super::agreement::{judge_agreement, JudgeAgreement};
 use super::protocol::{tool_task, Trial};
 use serde::Serialize;
 use std::collections::BTreeMap;
@@ -74,12 +75,13 @@ pub fn aggregate<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> BTreeMap<St
                     *s.suits.entry(task.clone()).or_default() += usize::from(*ok);
                 }
             } else {
-                let key = match &m.verdict {
-                    None => {
+                let key = match (&m.physics, &m.verdict) {
+                    (Some(p), _) => p.outcome.key().to_string(),
+                    (None, None) => {
                         s.no_grasp += 1;
                         "no_grasp".to_string()
                     }
-                    Some(v) => v.outcome.key().to_string(),
+                    (None, Some(v)) => v.outcome.key().to_string(),
                 };
                 *s.failures.entry(key).or_default() += 1;
             }
@@ -140,6 +142,17 @@ impl Report {
             "{} trials per class and model (instances 1–3, random yaw, four noisy 640×360 views), seed {}, {:.0} s. Cells: ours (paper), %. Handover / tool-use columns are shares of the *stable* grasps; a trial with no grasp counts as unstable.\n",
             self.trials_per_model, self.seed, self.seconds
         );
+        if self
+            .trials
+            .iter()
+            .flat_map(|t| &t.models)
+            .any(|m| m.physics.is_some())
+        {
+            let _ = writeln!(
+                md,
+                "Stability is the physics engine's verdict (rapier3d: close at the gripper's force, lift 10 cm, hold 10 s); the quasi-static judge's is compared with it below.\n"
+            );
+        }
         let _ = writeln!(md, "## Table I\n");
         let _ = writeln!(md, "| Class | Base stab | Base HO | Base TU | HO stab | HO HO | HO TU | TU stab | TU HO | TU TU |");
         let _ = writeln!(md, "|---|---|---|---|---|---|---|---|---|---|");
@@ -166,6 +179,9 @@ impl Report {
             for (model, s) in models {
                 let _ = writeln!(md, "- {class} / {model}: {:?}", s.failures);
             }
+        }
+        if let Some(agreement) = judge_agreement(&self.trials) {
+            md.push_str(&agreement.markdown());
         }
         let _ = writeln!(md, "\n## Fig. 5: hammer, stability only\n");
         let _ = writeln!(
@@ -268,6 +284,8 @@ mod tests {
                 planning_failure: (!stable).then(|| "no grasp".to_string()),
                 verdict: None,
                 stable,
+                physics: None,
+                physics_ms: None,
                 suits: suits.iter().map(|(t, s)| (t.to_string(), *s)).collect(),
                 suit_reasons: BTreeMap::new(),
             }],
