@@ -207,10 +207,8 @@ impl RigidObject {
         for (line_no, line) in text.lines().enumerate() {
             let mut words = line.split_whitespace();
             match words.next() {
-                Some("o") | Some("g") => {
-                    if !current.is_empty() {
-                        pieces.push(std::mem::take(&mut current));
-                    }
+                Some("o") | Some("g") if !current.is_empty() => {
+                    pieces.push(std::mem::take(&mut current));
                 }
                 Some("v") => {
                     let xyz: Vec<f64> = words.take(3).filter_map(|w| w.parse().ok()).collect();
