@@ -9,6 +9,7 @@ use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
 use keygrasp::keypoints::{Keypoints3d, Triangulation};
 use keygrasp::pipeline::plan::{plan, PipelineError, TaskScorer};
+use keygrasp::task_model::TaskModelError;
 use keygrasp::robot::Reachability;
 
 /// Scores points by their height relative to the `top` keypoint: 1 within 40 mm of it,
@@ -25,8 +26,14 @@ impl TaskScorer for NearTop {
     fn required_keypoints(&self) -> Vec<String> {
         vec!["top".into()]
     }
-    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String> {
-        let top = keypoints.get("top").ok_or("no top")?;
+    fn score_points(
+        &self,
+        points: &[Point3],
+        keypoints: &Keypoints3d,
+    ) -> Result<Vec<f64>, TaskModelError> {
+        let top = keypoints
+            .get("top")
+            .ok_or_else(|| TaskModelError::NotFinite("no top".into()))?;
         Ok(points
             .iter()
             .map(|p| (1.0 - ((top.z - p.z) - 0.04).max(0.0) / 0.04).clamp(0.0, 1.0))

@@ -5,11 +5,12 @@
 
 use anyhow::{bail, Context};
 use keygrasp::capture::Capture;
-use keygrasp::fusion::{reconstruct, ExtractConfig, Extraction, FusionConfig};
+use keygrasp::fusion::{Extraction, FusionConfig};
 use keygrasp::geometry::Plane;
-use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig, PlanningScene};
-use keygrasp::keypoints::{triangulate, ClassDef, TriangulationConfig};
-use keygrasp::pipeline::plan::{plan, PlanReport, TaskScorer};
+use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig};
+use keygrasp::keypoints::ClassDef;
+use keygrasp::pipeline::plan::{PlanReport, TaskScorer};
+use keygrasp::pipeline::{MemoryBudget, ObjectSession, Observation, PlanRequest};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
@@ -87,44 +88,42 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     )
     .with_table(Some(table));
 
-    let extraction = reconstruct(
-        &capture.frames,
-        &FusionConfig::default(),
-        &ExtractConfig::default(),
-    )
-    .context("fusing the capture")?;
-    let keypoints = triangulate(
-        &capture.frames,
-        &class.keypoints,
-        &capture.keypoints_3d,
-        &TriangulationConfig::default(),
-    );
-    let scorer = task_scorer(&store, &class.name, &args.task, args.baseline)?;
-    let config = PlannerConfig {
-        baseline: args.baseline,
-        max_grasps: args.max_grasps,
-        seed: args.seed,
-        ..PlannerConfig::default()
-    };
-    let indexing = std::time::Instant::now();
-    let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
-    let setup_ms = indexing.elapsed().as_secs_f64() * 1e3;
-    let mut report = plan(
-        &extraction,
-        &keypoints,
-        scorer.as_deref(),
-        &scene,
-        &gripper,
-        &reach,
-        &config,
+    let mut session = ObjectSession::new(
+        Arc::new(class.clone()),
+        table,
+        FusionConfig::default(),
+        MemoryBudget::unlimited(),
     )?;
+    let mut keypoints_3d = capture.keypoints_3d.clone();
+    for frame in capture.frames {
+        session
+            .integrate(Observation {
+                frame,
+                keypoints_3d: std::mem::take(&mut keypoints_3d),
+            })
+            .context("fusing the capture")?;
+    }
+    let scorer = task_scorer(&store, &class.name, &args.task, args.baseline)?;
+    let request = PlanRequest {
+        model: scorer.as_deref(),
+        gripper: &gripper,
+        reach: &reach,
+        config: PlannerConfig {
+            baseline: args.baseline,
+            max_grasps: args.max_grasps,
+            seed: args.seed,
+            ..PlannerConfig::default()
+        },
+    };
+    let planned = session.plan(&request)?;
+    let mut report = planned.report;
     // Indexing the surface for the planner, as `grasp::plan` reports it.
     report
         .output
         .timings_ms
-        .insert("setup".to_string(), setup_ms);
+        .insert("setup".to_string(), report.timings.scene_ms);
     if let Some(png) = &args.png {
-        write_png(png, &extraction, &report, &gripper, class)?;
+        write_png(png, &planned.perception.extraction, &report, &gripper, class)?;
     }
     if args.json {
         println!(

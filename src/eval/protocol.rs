@@ -13,15 +13,16 @@ use super::judge::{Judge, JudgeConfig, Verdict};
 use super::suitability::suitability;
 use super::EvalError;
 use crate::camera::Intrinsics;
-use crate::fusion::{ExtractConfig, FusionConfig};
-use crate::geometry::{Plane, Point3};
-use crate::grasp::{Gripper, PlannerConfig, PlanningScene};
+use crate::fusion::FusionConfig;
+use crate::geometry::Plane;
+use crate::grasp::{Gripper, PlannerConfig};
 use crate::keypoints::{ClassDef, Keypoints3d};
-use crate::pipeline::perceive::{perceive_frames, Perception};
-use crate::pipeline::plan::{plan, TaskScorer};
+use crate::pipeline::perceive::Perception;
+use crate::pipeline::plan::TaskScorer;
+use crate::pipeline::{MemoryBudget, ObjectSession, Observation, PlanRequest};
 use crate::robot::Reachability;
 use crate::sim::{render_scene, RenderConfig, Scene, SceneSpec};
-use crate::task_model::{ModelRegistry, ResolvedModel};
+use crate::task_model::ModelRegistry;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
 use std::collections::BTreeMap;
@@ -149,51 +150,48 @@ pub fn trial_spec(class: &str, index: usize, seed: u64, scale: f64) -> SceneSpec
     }
 }
 
-struct Scorer<'a>(&'a ResolvedModel);
-
-impl TaskScorer for Scorer<'_> {
-    fn model_id(&self) -> String {
-        self.0.model_id()
-    }
-    fn model_version(&self) -> u64 {
-        self.0.version()
-    }
-    fn required_keypoints(&self) -> Vec<String> {
-        self.0.required_keypoints()
-    }
-    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String> {
-        self.0.score(points, keypoints).map_err(|e| e.to_string())
-    }
-}
-
 /// A rendered, perceived scene.
 pub struct Perceived {
     /// The scene with its ground truth.
     pub scene: Scene,
     /// What the robot recovered.
-    pub perception: Perception,
+    pub perception: std::sync::Arc<Perception>,
+    /// The robot's session on it (the perception is cached there for every model).
+    pub session: ObjectSession,
 }
 
 impl Bench<'_> {
-    /// Renders and perceives a scene.
+    /// Renders a scene, fuses its views into a session and perceives it.
     pub fn perceive(&self, spec: &SceneSpec) -> Result<Perceived, EvalError> {
         let scene = render_scene(spec, &self.render)?;
         let class: &ClassDef = self
             .registry
             .class(&spec.class)
             .map_err(|e| EvalError::Model(e.to_string()))?;
-        let perception = perceive_frames(
-            &scene.capture.frames,
-            &FusionConfig::default(),
-            class,
-            &Keypoints3d::new(),
-            &ExtractConfig {
-                seed: spec.seed,
-                ..ExtractConfig::default()
-            },
-        )
-        .map_err(|e| EvalError::Perception(e.to_string()))?;
-        Ok(Perceived { scene, perception })
+        let table = scene.capture.table.unwrap_or_else(Plane::table_z0);
+        let perceived = (|| {
+            let mut session = ObjectSession::new(
+                std::sync::Arc::new(class.clone()),
+                table,
+                FusionConfig::default(),
+                MemoryBudget::unlimited(),
+            )?;
+            for frame in &scene.capture.frames {
+                session.integrate(Observation {
+                    frame: frame.clone(),
+                    keypoints_3d: Keypoints3d::new(),
+                })?;
+            }
+            let perception = session.perception(spec.seed)?;
+            Ok::<_, crate::pipeline::SessionError>((session, perception))
+        })();
+        let (session, perception) =
+            perceived.map_err(|e| EvalError::Perception(e.to_string()))?;
+        Ok(Perceived {
+            scene,
+            perception,
+            session,
+        })
     }
 
     /// Runs every model in `models` on one scene; `tasks` are the criteria checked on
@@ -204,7 +202,7 @@ impl Bench<'_> {
         models: &[ModelKind],
         tasks: &[&str],
     ) -> Result<Trial, EvalError> {
-        let perceived = self.perceive(spec)?;
+        let mut perceived = self.perceive(spec)?;
         let object = &perceived.scene.object;
         let table = perceived
             .scene
@@ -212,9 +210,6 @@ impl Bench<'_> {
             .table
             .unwrap_or_else(Plane::table_z0);
         let judge = Judge::new(object, &table, self.gripper, self.judge.clone())?;
-        // Indexed once for every model planned on this capture.
-        let extraction = &perceived.perception.extraction;
-        let scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table);
         let mut results = Vec::new();
         for kind in models {
             let resolved = match kind {
@@ -225,7 +220,6 @@ impl Bench<'_> {
                         .map_err(|e| EvalError::Model(e.to_string()))?,
                 ),
             };
-            let scorer = resolved.as_ref().map(Scorer);
             let config = PlannerConfig {
                 baseline: resolved.is_none(),
                 seed: spec.seed,
@@ -240,18 +234,18 @@ impl Bench<'_> {
                 suits: BTreeMap::new(),
                 suit_reasons: BTreeMap::new(),
             };
-            let report = scene.as_ref().map_err(|e| e.to_string()).and_then(|scene| {
-                plan(
-                    &perceived.perception.extraction,
-                    &perceived.perception.keypoints,
-                    scorer.as_ref().map(|s| s as &dyn TaskScorer),
-                    scene,
-                    self.gripper,
-                    self.reach,
-                    &config,
-                )
-                .map_err(|e| e.to_string())
-            });
+            // One session per scene: its perception and planning scene serve every model.
+            let request = PlanRequest {
+                model: resolved.as_ref().map(|m| m as &dyn TaskScorer),
+                gripper: self.gripper,
+                reach: self.reach,
+                config,
+            };
+            let report = perceived
+                .session
+                .plan(&request)
+                .map(|p| p.report)
+                .map_err(|e| e.to_string());
             let best = match report {
                 Err(e) => {
                     trial.planning_failure = Some(e);

@@ -21,6 +21,7 @@
 //!   open where the cameras never looked (under the object, on the table) instead of
 //!   closing with invented faces at the edge of the truncation band.
 
+mod budget;
 mod extract;
 mod grid;
 mod marching;

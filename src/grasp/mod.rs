@@ -64,7 +64,7 @@ pub use criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;
 pub use json::{ContactJson, GraspJson, PlanOutputJson, ScoreJson};
-pub use planner::{plan, plan_in_scene, ArmReach, DropReason};
+pub use planner::{plan, plan_in_scene, ArmReach};
 pub use sampling::sample_without_replacement;
 pub use scene::PlanningScene;
 pub use support::{table_walls, ClosingMesh};
@@ -112,6 +112,63 @@ pub enum GraspError {
     /// The task scores do not match the surface.
     #[error("task scores: {0}")]
     TaskScores(String),
+}
+
+/// Why a candidate was dropped, in the order of the checks: a candidate tried at several
+/// depths reports the furthest check any depth reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum DropReason {
+    /// The second finger made no contact.
+    NoContact,
+    /// The object is wider than the opening range along the closing axis.
+    TooWide,
+    /// The contacts are closer than the smallest opening.
+    TooNarrow,
+    /// The hand at the pre-closing opening goes below the table plane.
+    TableCollision,
+    /// A finger touches the reconstruction where nothing was observed: a wall of the
+    /// table-supported completion of the underside, farther than 6 mm (`WALL_BAND_M`) from
+    /// any seen surface.
+    UnobservedContact,
+    /// A contact is outside the friction cone (P1 = 0).
+    FrictionCone,
+    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
+    ObjectCollision,
+    /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
+    Unreachable,
+}
+
+impl DropReason {
+    /// Every reason, in the order of the checks.
+    pub const ALL: [DropReason; 8] = [
+        DropReason::NoContact,
+        DropReason::TooWide,
+        DropReason::TooNarrow,
+        DropReason::TableCollision,
+        DropReason::UnobservedContact,
+        DropReason::FrictionCone,
+        DropReason::ObjectCollision,
+        DropReason::Unreachable,
+    ];
+
+    /// The reason whose [`DropReason::key`] is `key`.
+    pub fn from_key(key: &str) -> Option<DropReason> {
+        DropReason::ALL.into_iter().find(|r| r.key() == key)
+    }
+
+    /// The key used in [`PlanOutput::dropped`].
+    pub fn key(&self) -> &'static str {
+        match self {
+            DropReason::NoContact => "no_contact",
+            DropReason::TooWide => "too_wide",
+            DropReason::TooNarrow => "too_narrow",
+            DropReason::TableCollision => "table_collision",
+            DropReason::UnobservedContact => "unobserved_contact",
+            DropReason::ObjectCollision => "object_collision",
+            DropReason::FrictionCone => "friction_cone",
+            DropReason::Unreachable => "unreachable",
+        }
+    }
 }
 
 /// A finger's contact with the object, world frame.

@@ -6,8 +6,7 @@
 //! to the best one if it scores higher. Moves along y only re-centre, since closing
 //! re-centres the TCP between the contacts; they are kept for symmetry with other hands.
 
-use super::planner::DropReason;
-use super::Grasp;
+use super::{DropReason, Grasp};
 use crate::geometry::{Isometry3, Vector3};
 use nalgebra::{Translation3, Unit, UnitQuaternion};
 use rayon::prelude::*;

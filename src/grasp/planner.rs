@@ -9,7 +9,7 @@ use super::hand::HandGeometry;
 use super::optimise::optimise;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
-use super::{Contact, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
+use super::{Contact, DropReason, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
@@ -24,46 +24,6 @@ pub trait ArmReach: Sync {
     /// Joint solution for `world_from_tcp` if both it and the pre-grasp pose `retreat_m`
     /// back along the approach axis (−z of the TCP) are reachable within joint limits.
     fn reach_with_pregrasp(&self, world_from_tcp: &Isometry3, retreat_m: f64) -> Option<[f64; 7]>;
-}
-
-/// Why a candidate was dropped, in the order of the checks: a candidate tried at several
-/// depths reports the furthest check any depth reached.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
-pub enum DropReason {
-    /// The second finger made no contact.
-    NoContact,
-    /// The object is wider than the opening range along the closing axis.
-    TooWide,
-    /// The contacts are closer than the smallest opening.
-    TooNarrow,
-    /// The hand at the pre-closing opening goes below the table plane.
-    TableCollision,
-    /// A finger touches the reconstruction where nothing was observed: a wall of the
-    /// table-supported completion of the underside, farther than 6 mm (`WALL_BAND_M`) from
-    /// any seen surface.
-    UnobservedContact,
-    /// A contact is outside the friction cone (P1 = 0).
-    FrictionCone,
-    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
-    ObjectCollision,
-    /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
-    Unreachable,
-}
-
-impl DropReason {
-    /// The key used in [`PlanOutput::dropped`].
-    pub fn key(&self) -> &'static str {
-        match self {
-            DropReason::NoContact => "no_contact",
-            DropReason::TooWide => "too_wide",
-            DropReason::TooNarrow => "too_narrow",
-            DropReason::TableCollision => "table_collision",
-            DropReason::UnobservedContact => "unobserved_contact",
-            DropReason::ObjectCollision => "object_collision",
-            DropReason::FrictionCone => "friction_cone",
-            DropReason::Unreachable => "unreachable",
-        }
-    }
 }
 
 impl From<CloseFailure> for DropReason {

@@ -21,6 +21,7 @@ mod class_def;
 pub mod frame;
 mod multiview;
 mod triangulate;
+mod view;
 
 pub use class_def::{validate_borrows, Borrow, ClassDef, Link};
 pub use frame::{
@@ -28,6 +29,7 @@ pub use frame::{
     LINK_TIE_TOLERANCE_M,
 };
 pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
+pub use view::{KeypointSource, KeypointView};
 
 use std::collections::BTreeMap;
 

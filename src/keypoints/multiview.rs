@@ -1,7 +1,8 @@
 //! Two-or-more-view geometry of one point: observations, the linear DLT and a
 //! Levenberg–Marquardt refinement of the confidence-weighted reprojection error.
 
-use crate::camera::{Frame, Intrinsics, Keypoint2d};
+use super::view::KeypointSource;
+use crate::camera::{Intrinsics, Keypoint2d};
 use crate::geometry::{Isometry3, Point3, Vector3};
 use nalgebra::{Matrix3, Matrix4, SymmetricEigen, Vector4};
 
@@ -27,10 +28,14 @@ pub(crate) struct Observation {
 
 impl Observation {
     /// An observation from a frame's detection; `None` if the intrinsics or pose are unusable.
-    pub fn new(frame_index: usize, frame: &Frame, detection: &Keypoint2d) -> Option<Self> {
-        let k = frame.intrinsics;
+    pub fn new<V: KeypointSource + ?Sized>(
+        frame_index: usize,
+        frame: &V,
+        detection: &Keypoint2d,
+    ) -> Option<Self> {
+        let k = frame.intrinsics();
         k.validate().ok()?;
-        let pose = frame.world_from_camera;
+        let pose = frame.world_from_camera();
         let pose_finite = pose.translation.vector.iter().all(|c| c.is_finite())
             && pose.rotation.coords.iter().all(|c| c.is_finite());
         if !(pose_finite && detection.u.is_finite() && detection.v.is_finite()) {

@@ -22,7 +22,7 @@
 
 use super::multiview::{dlt, max_ray_angle_rad, refine, Observation};
 use super::Keypoints3d;
-use crate::camera::Frame;
+use super::view::KeypointSource;
 use std::collections::BTreeMap;
 
 /// Views considered when forming pair hypotheses (the most confident first); consensus is
@@ -83,8 +83,8 @@ pub struct Triangulation {
 /// Places each keypoint of `names` in 3-D: taken from `given_3d` if it is there, else
 /// triangulated from the frames' 2-D detections as described in the module header.
 /// Never fails: what cannot be placed is listed in `missing` with a reason.
-pub fn triangulate(
-    frames: &[Frame],
+pub fn triangulate<V: KeypointSource>(
+    frames: &[V],
     names: &[String],
     given_3d: &Keypoints3d,
     config: &TriangulationConfig,
@@ -125,13 +125,13 @@ pub fn triangulate(
 }
 
 /// The most confident usable detection of `name` in each frame.
-fn collect(frames: &[Frame], name: &str, config: &TriangulationConfig) -> Vec<Observation> {
+fn collect<V: KeypointSource>(frames: &[V], name: &str, config: &TriangulationConfig) -> Vec<Observation> {
     frames
         .iter()
         .enumerate()
         .filter_map(|(i, frame)| {
             frame
-                .keypoints_2d
+                .keypoints_2d()
                 .iter()
                 .filter(|k| k.name == name && k.confidence >= config.min_confidence)
                 .filter(|k| k.confidence <= 1.0)

@@ -10,7 +10,9 @@
 
 use crate::camera::Frame;
 use crate::fusion::{ExtractConfig, Extraction, FusionConfig, FusionError, PsdfGrid};
-use crate::keypoints::{triangulate, ClassDef, Keypoints3d, Triangulation, TriangulationConfig};
+use crate::keypoints::{
+    triangulate, ClassDef, KeypointSource, Keypoints3d, Triangulation, TriangulationConfig,
+};
 
 /// Why perception failed.
 #[derive(Debug, thiserror::Error)]
@@ -36,10 +38,10 @@ pub struct Perception {
 }
 
 /// Extracts the surface from a fused grid and triangulates `class`'s keypoints from the
-/// frames' 2-D detections (`given_3d` are used as they are).
-pub fn perceive(
+/// views' 2-D detections (`given_3d` are used as they are).
+pub fn perceive<V: KeypointSource>(
     grid: &PsdfGrid,
-    frames_keypoints: &[Frame],
+    frames_keypoints: &[V],
     class: &ClassDef,
     given_3d: &Keypoints3d,
     extract: &ExtractConfig,

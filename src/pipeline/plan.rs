@@ -5,12 +5,15 @@
 //! gripper, the arm and the planner's settings.
 //!
 //! The task model enters through [`TaskScorer`], so this call does not care whether the
-//! model is the class's own or borrowed (H2); `task_model::ResolvedModel` implements it.
+//! model is the class's own or borrowed (H2); `task_model::ResolvedModel` implements it, and
+//! is the one adapter every caller uses.
 
 use crate::fusion::Extraction;
 use crate::geometry::Point3;
 use crate::grasp::{self, ArmReach, GraspError, Gripper, PlanOutput, PlannerConfig, PlanningScene};
 use crate::keypoints::{Keypoints3d, Triangulation};
+use crate::pipeline::timings::{drop_counts, DropCounts, StageTimings};
+use crate::task_model::TaskModelError;
 use std::time::Instant;
 
 /// Why the pipeline could not plan.
@@ -24,13 +27,14 @@ pub enum PipelineError {
         /// The names that are missing.
         missing: Vec<String>,
     },
-    /// The task model could not score the surface.
-    #[error("task model {model} failed to score the surface: {message}")]
+    /// The task model could not score the surface (for instance the keypoints it was given
+    /// coincide, so no link frame exists).
+    #[error("task model {model} failed to score the surface: {source}")]
     Scoring {
         /// `class/task` of the model.
         model: String,
         /// What went wrong.
-        message: String,
+        source: TaskModelError,
     },
     /// Neither a task model nor the baseline was asked for.
     #[error("no task model given and the baseline is not selected")]
@@ -49,7 +53,11 @@ pub trait TaskScorer {
     /// Keypoints it needs (in the object's class names).
     fn required_keypoints(&self) -> Vec<String>;
     /// T_i for every point.
-    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String>;
+    fn score_points(
+        &self,
+        points: &[Point3],
+        keypoints: &Keypoints3d,
+    ) -> Result<Vec<f64>, TaskModelError>;
 }
 
 /// Which model a plan used.
@@ -64,8 +72,14 @@ pub struct ModelUsed {
 /// Everything a plan produced.
 #[derive(Debug, Clone, PartialEq)]
 pub struct PlanReport {
-    /// Ranked grasps, dropped counts, per-stage timings (including `task_scoring`).
+    /// Ranked grasps, and the planner's own dropped counts and timings as string maps
+    /// (with `task_scoring` added), the shape of the planner's JSON output.
     pub output: PlanOutput,
+    /// Dropped candidates per reason.
+    pub dropped: DropCounts,
+    /// Stage timings; perception and scene indexing are filled by the caller that did them
+    /// (see `pipeline::ObjectSession`).
+    pub timings: StageTimings,
     /// The 3-D keypoints used.
     pub keypoints: Keypoints3d,
     /// The task model used; `None` for the baseline without a model.
@@ -108,9 +122,9 @@ pub fn plan(
             }
             let scores = m
                 .score_points(&extraction.surface.points, &keypoints.keypoints)
-                .map_err(|message| PipelineError::Scoring {
+                .map_err(|source| PipelineError::Scoring {
                     model: m.model_id(),
-                    message,
+                    source,
                 })?;
             Some(scores)
         }
@@ -127,7 +141,13 @@ pub fn plan(
     output
         .timings_ms
         .insert("task_scoring".to_string(), scoring_ms);
+    let timings = StageTimings {
+        task_scoring_ms: scoring_ms,
+        ..StageTimings::from_planner(&output)
+    };
     Ok(PlanReport {
+        dropped: drop_counts(&output),
+        timings,
         output,
         keypoints: keypoints.keypoints.clone(),
         model: model.map(|m| ModelUsed {
@@ -149,7 +169,11 @@ impl TaskScorer for crate::task_model::ResolvedModel {
     fn required_keypoints(&self) -> Vec<String> {
         crate::task_model::ResolvedModel::required_keypoints(self)
     }
-    fn score_points(&self, points: &[Point3], keypoints: &Keypoints3d) -> Result<Vec<f64>, String> {
-        self.score(points, keypoints).map_err(|e| e.to_string())
+    fn score_points(
+        &self,
+        points: &[Point3],
+        keypoints: &Keypoints3d,
+    ) -> Result<Vec<f64>, TaskModelError> {
+        self.score(points, keypoints)
     }
 }

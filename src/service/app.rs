@@ -6,22 +6,28 @@
 //! plan occupies one blocking thread and never an async worker: other sessions keep being
 //! served while it runs.
 
-use super::config::ServiceConfig;
+use super::api::{
+    check_len, echo, ClosedSession, OpenSession, OutcomeReport, SessionLimits, MAX_ID_LEN,
+    MAX_NAME_LEN, MAX_NOTE_LEN,
+};
+use super::config::{ArtefactPolicy, ServiceConfig};
 use super::errors::ServiceError;
+use super::metrics;
 use super::models::Models;
-use super::proto::v1 as pb;
 use super::session::{Outcome, Session};
 use super::sessions::{lock, SessionTable};
-use super::{convert, metrics};
-use crate::fusion::{FusionConfig, PsdfGrid};
+use crate::fusion::FusionConfig;
+use crate::pipeline::{MemoryBudget, MemoryPool, ObjectSession};
 use metrics_exporter_prometheus::PrometheusHandle;
 use std::collections::{BTreeMap, VecDeque};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
+use tokio::sync::watch;
 
-mod core_calls;
-pub use core_calls::FuseStats;
+mod admin;
+mod fuse;
+mod planning;
 
 /// Success counts of one model, for the dashboard.
 #[derive(Debug, Clone, Default)]
@@ -39,6 +45,8 @@ pub struct OutcomeCounts {
 pub struct RecentPlan {
     /// Plan id.
     pub plan_id: String,
+    /// The session that made it (its artefacts expire with it under the capability policy).
+    pub session_id: String,
     /// Object class.
     pub object_class: String,
     /// Task.
@@ -67,10 +75,14 @@ pub struct App {
     pub sessions: SessionTable<Session>,
     /// Prometheus handle (renders `/metrics`).
     pub metrics: PrometheusHandle,
+    /// The memory every session charges before it allocates.
+    pub memory: Arc<MemoryPool>,
     /// The model store, once loaded (`None`: not ready, see `load_error`).
     models: Option<Models>,
     load_error: Option<String>,
     ready: AtomicBool,
+    draining: AtomicBool,
+    drain_over: watch::Sender<bool>,
     started: Instant,
     recent_plans: Mutex<VecDeque<RecentPlan>>,
     outcomes: Mutex<BTreeMap<String, OutcomeCounts>>,
@@ -85,8 +97,10 @@ impl App {
         let metrics = metrics::handle().map_err(ServiceError::Internal)?;
         let sessions = SessionTable::new(
             config.sessions.max_sessions,
+            config.sessions.max_sessions_per_client,
             Duration::from_secs_f64(config.sessions.idle_ttl_s),
         );
+        let memory = MemoryPool::new(config.sessions.max_total_memory_bytes);
         // A store that fails to load leaves the server up but not ready: health and /readyz
         // say so, and every planning call answers UNAVAILABLE with the reason.
         let (models, load_error) = match Models::load(&config.models_dir) {
@@ -101,9 +115,12 @@ impl App {
             config,
             sessions,
             metrics,
+            memory,
             models,
             load_error,
             ready: AtomicBool::new(ready),
+            draining: AtomicBool::new(false),
+            drain_over: watch::channel(false).0,
             started: Instant::now(),
             recent_plans: Mutex::new(VecDeque::new()),
             outcomes: Mutex::new(BTreeMap::new()),
@@ -111,9 +128,33 @@ impl App {
         Ok(Arc::new(app))
     }
 
-    /// True once the models are loaded and the server can plan.
+    /// True once the models are loaded and the server can plan, until it starts draining.
     pub fn is_ready(&self) -> bool {
-        self.ready.load(Ordering::Acquire)
+        self.ready.load(Ordering::Acquire) && !self.is_draining()
+    }
+
+    /// True once shutdown has begun.
+    pub fn is_draining(&self) -> bool {
+        self.draining.load(Ordering::Acquire)
+    }
+
+    /// Shutdown has begun: readiness turns false at once; new sessions are refused.
+    pub fn start_draining(&self) {
+        self.draining.store(true, Ordering::Release);
+    }
+
+    /// The drain deadline has passed: open streams end with UNAVAILABLE.
+    pub fn end_drain(&self) {
+        self.start_draining();
+        self.drain_over.send_replace(true);
+    }
+
+    /// Resolves when the drain deadline has passed (see [`App::end_drain`]).
+    pub fn drain_over(&self) -> impl std::future::Future<Output = ()> + Send + 'static {
+        let mut rx = self.drain_over.subscribe();
+        async move {
+            let _ = rx.wait_for(|over| *over).await;
+        }
     }
 
     /// The loaded models, or UNAVAILABLE with the reason they are not.
@@ -132,9 +173,9 @@ impl App {
     }
 
     /// The limits a new session gets.
-    pub fn limits(&self) -> pb::SessionLimits {
+    pub fn limits(&self) -> SessionLimits {
         let s = &self.config.sessions;
-        pb::SessionLimits {
+        SessionLimits {
             max_frames: s.max_frames_per_session,
             max_frame_pixels: s.max_frame_pixels,
             max_memory_bytes: s.max_session_memory_bytes,
@@ -143,62 +184,83 @@ impl App {
     }
 
     /// Opens a session.
-    pub fn open_session(&self, req: &pb::OpenSessionRequest) -> Result<String, ServiceError> {
-        self.models()?.class(&req.object_class)?;
-        let table = convert::plane_from_pb(req.table.as_ref())?;
-        let world_from_base = match &req.world_from_base {
-            Some(pose) => convert::pose_from_pb(Some(pose), "world_from_base")?,
-            None => crate::robot::default_world_from_base(),
-        };
-        if !(req.voxel_size_m == 0.0 || (req.voxel_size_m.is_finite() && req.voxel_size_m > 0.0)) {
-            return Err(ServiceError::InvalidArgument(format!(
-                "voxel_size_m must be positive (or 0 for the default), got {}",
-                req.voxel_size_m
-            )));
+    pub fn open_session(&self, req: OpenSession) -> Result<String, ServiceError> {
+        if self.is_draining() {
+            return Err(ServiceError::Unavailable(
+                "the server is shutting down; open the session on another replica".into(),
+            ));
         }
-        let gripper = if req.gripper.is_empty() {
-            self.config.default_gripper.clone()
-        } else {
-            req.gripper.clone()
+        check_len("object_class", &req.object_class, MAX_NAME_LEN)?;
+        let models = self.models()?;
+        let class = models.class(&req.object_class)?;
+        let gripper = match req.gripper {
+            Some(name) => {
+                check_len("gripper", &name, MAX_NAME_LEN)?;
+                name
+            }
+            None => self.config.default_gripper.clone(),
         };
-        self.models()?.gripper(&gripper)?;
-        let mut fusion = FusionConfig::default();
-        if req.voxel_size_m > 0.0 {
-            fusion.voxel_size_m = req.voxel_size_m;
-            // Keep the default truncation of three voxels at any voxel size.
-            fusion.truncation_m = 3.0 * req.voxel_size_m;
-        }
-        let grid = PsdfGrid::new(fusion)?;
-        let id = self.sessions.insert(Session {
-            object_class: req.object_class.clone(),
-            table,
-            world_from_base,
+        models.gripper(&gripper)?;
+        let fusion = self.fusion_config(req.voxel_size_m)?;
+        let limits = &self.config.sessions;
+        let budget = MemoryBudget {
+            max_session_bytes: limits.max_session_memory_bytes,
+            max_blocks_per_frame: limits.max_blocks_per_frame,
+            pool: self.memory.clone(),
+        };
+        let object = ObjectSession::new(class, req.table, fusion, budget)?;
+        let session = Session {
+            object,
+            world_from_base: req
+                .world_from_base
+                .unwrap_or_else(crate::robot::default_world_from_base),
             gripper,
-            grid,
-            frames_fused: 0,
-            keypoint_views: Vec::new(),
-            given_keypoints_3d: BTreeMap::new(),
             plans: Vec::new(),
             outcomes: Vec::new(),
-            perception: None,
-        })?;
+            client: req.client.0.clone(),
+        };
+        let id = self.sessions.insert(&req.client.0, session)?;
         metrics::sessions_open(self.sessions.len());
         Ok(id)
     }
 
-    /// Records an outcome reported by the robot.
-    pub fn report_outcome(&self, req: &pb::ReportOutcomeRequest) -> Result<u32, ServiceError> {
-        if req.note.len() > 1024 {
-            return Err(ServiceError::InvalidArgument(
-                "note is longer than 1 KiB".into(),
-            ));
+    /// The grid settings of a session asking for `voxel_size_m`.
+    fn fusion_config(&self, voxel_size_m: Option<f64>) -> Result<FusionConfig, ServiceError> {
+        let mut fusion = FusionConfig::default();
+        let Some(voxel) = voxel_size_m else {
+            return Ok(fusion);
+        };
+        let floor = self.config.sessions.min_voxel_size_m;
+        if !(voxel.is_finite() && voxel >= floor) {
+            return Err(ServiceError::InvalidArgument(format!(
+                "voxel_size_m must be at least {floor} m on this server (or 0 for the default {} m), got {voxel}",
+                fusion.voxel_size_m
+            )));
         }
-        let session = self.sessions.get(&req.session_id)?;
+        fusion.voxel_size_m = voxel;
+        // Keep the default truncation of three voxels at any voxel size.
+        fusion.truncation_m = 3.0 * voxel;
+        fusion
+            .validate()
+            .map_err(|e| ServiceError::InvalidArgument(e.to_string()))?;
+        Ok(fusion)
+    }
+
+    /// Records an outcome reported by the robot; returns how many the session holds.
+    pub fn report_outcome(&self, req: OutcomeReport) -> Result<u32, ServiceError> {
+        if req.note.len() > MAX_NOTE_LEN {
+            return Err(ServiceError::InvalidArgument(format!(
+                "note is {} bytes long, the limit is {MAX_NOTE_LEN}",
+                req.note.len()
+            )));
+        }
+        check_len("plan_id", &req.plan_id, MAX_ID_LEN)?;
+        let session = self.session(&req.session_id)?;
         let mut session = lock(&session);
         let plan = session.plan(&req.plan_id).cloned().ok_or_else(|| {
             ServiceError::NotFound(format!(
-                "plan {:?} was not produced by this session",
-                req.plan_id
+                "plan {} was not produced by this session",
+                echo(&req.plan_id)
             ))
         })?;
         if req.grasp_rank == 0 || req.grasp_rank as usize > plan.grasps {
@@ -212,7 +274,7 @@ impl App {
             grasp_rank: req.grasp_rank,
             held: req.held,
             task_met: req.task_met,
-            note: req.note.clone(),
+            note: req.note,
         });
         let model = format!("{}@{}", plan.model_id, plan.model_version);
         metrics::outcome(&model, req.held, req.task_met);
@@ -224,16 +286,21 @@ impl App {
         Ok(session.outcomes.len() as u32)
     }
 
+    /// The session with this id (the id's length checked first).
+    pub fn session(&self, session_id: &str) -> Result<Arc<Mutex<Session>>, ServiceError> {
+        check_len("session_id", session_id, MAX_ID_LEN)?;
+        self.sessions.get(session_id)
+    }
+
     /// Closes a session and frees it.
-    pub fn close_session(
-        &self,
-        session_id: &str,
-    ) -> Result<pb::CloseSessionResponse, ServiceError> {
+    pub fn close_session(&self, session_id: &str) -> Result<ClosedSession, ServiceError> {
+        check_len("session_id", session_id, MAX_ID_LEN)?;
         let session = self.sessions.remove(session_id)?;
         metrics::sessions_open(self.sessions.len());
+        self.forget_plans_of(&[session_id.to_string()]);
         let session = lock(&session);
-        Ok(pb::CloseSessionResponse {
-            frames_fused: session.frames_fused,
+        Ok(ClosedSession {
+            frames_fused: session.object.frames_fused(),
             plans: session.plans.len() as u32,
             outcomes: session.outcomes.len() as u32,
         })
@@ -242,11 +309,19 @@ impl App {
     /// Removes idle sessions (called by the sweeper).
     pub fn sweep(&self) {
         let expired = self.sessions.sweep();
-        if expired > 0 {
-            tracing::info!(expired, "closed idle sessions");
-            metrics::sessions_expired(expired);
+        if !expired.is_empty() {
+            tracing::info!(expired = expired.len(), "closed idle sessions");
+            metrics::sessions_expired(expired.len());
+            self.forget_plans_of(&expired);
         }
         metrics::sessions_open(self.sessions.len());
+    }
+
+    /// Under the capability policy a plan's artefacts live as long as its session.
+    fn forget_plans_of(&self, session_ids: &[String]) {
+        if self.config.plan_artefacts == ArtefactPolicy::Capability {
+            lock(&self.recent_plans).retain(|p| !session_ids.contains(&p.session_id));
+        }
     }
 
     /// Recent plans, newest first.
@@ -254,31 +329,36 @@ impl App {
         lock(&self.recent_plans).iter().rev().cloned().collect()
     }
 
-    /// The heatmap PNG of a recent plan.
+    /// The heatmap PNG of a recent plan (the caller has applied the artefact policy).
     pub fn plan_heatmap_png(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
-        self.recent_plan(plan_id)?
-            .heatmap_png
-            .ok_or_else(|| ServiceError::NotFound(format!("plan {plan_id:?} has no heatmap")))
+        self.recent_plan(plan_id)?.heatmap_png.ok_or_else(|| {
+            ServiceError::NotFound(format!("plan {} has no heatmap", echo(plan_id)))
+        })
     }
 
-    /// The scored surface PLY of a recent plan.
+    /// The scored surface PLY of a recent plan (the caller has applied the artefact policy).
     pub fn plan_surface_ply(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
-        self.recent_plan(plan_id)?
-            .surface_ply
-            .ok_or_else(|| ServiceError::NotFound(format!("plan {plan_id:?} has no surface")))
+        self.recent_plan(plan_id)?.surface_ply.ok_or_else(|| {
+            ServiceError::NotFound(format!("plan {} has no surface", echo(plan_id)))
+        })
     }
 
     fn recent_plan(&self, plan_id: &str) -> Result<RecentPlan, ServiceError> {
+        let not_found = || {
+            ServiceError::NotFound(format!(
+                "plan {} is not among the {} most recent plans",
+                echo(plan_id),
+                self.config.recent_plans
+            ))
+        };
+        if self.config.plan_artefacts == ArtefactPolicy::Off {
+            return Err(not_found());
+        }
         lock(&self.recent_plans)
             .iter()
             .find(|p| p.plan_id == plan_id)
             .cloned()
-            .ok_or_else(|| {
-                ServiceError::NotFound(format!(
-                    "plan {plan_id:?} is not among the {} most recent plans",
-                    self.config.recent_plans
-                ))
-            })
+            .ok_or_else(not_found)
     }
 
     /// Outcome counts per `model@version`.

@@ -41,6 +41,42 @@ pub enum LogFormat {
     Json,
 }
 
+/// What identifies a client for the per-client session quota.
+///
+/// Behind a proxy every robot shares the proxy's address, so the quota can be keyed by a
+/// metadata value the robots send, or by the address a trusted proxy forwards. A metadata
+/// key is the client's own claim: use it only where clients are authenticated before they
+/// reach the server (a mesh, an authenticating proxy), since a client that changes the
+/// value gets a fresh quota.
+#[derive(Debug, Clone, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ClientKeySource {
+    /// The peer's IP address (the port is ignored: each connection has its own).
+    #[default]
+    Peer,
+    /// The value of this gRPC metadata key; clients that send none are keyed by peer address.
+    Metadata(String),
+    /// The first address of this header (e.g. `x-forwarded-for`), believed only when the
+    /// peer is one of `sessions.trusted_proxies`; otherwise the peer address.
+    Forwarded(String),
+}
+
+/// Who may fetch a plan's heatmap and surface (`/plans/{id}/…`) and see the dashboard's
+/// plan list.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum ArtefactPolicy {
+    /// No artefact is rendered or kept; the endpoints answer 404.
+    Off,
+    /// The admin bearer token is needed for the artefacts and the plan list.
+    #[default]
+    Token,
+    /// Plan ids (128 random bits) are capabilities: whoever holds one may fetch its
+    /// artefacts without a token, until its session closes or expires. The dashboard lists
+    /// no plan ids.
+    Capability,
+}
+
 /// Limits on what clients may hold in the server.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -59,6 +95,16 @@ pub struct SessionLimitsConfig {
     pub idle_ttl_s: f64,
     /// How often the sweeper looks for idle sessions.
     pub sweep_interval_s: f64,
+    /// Open sessions one client may hold at once.
+    pub max_sessions_per_client: usize,
+    /// What identifies a client for that quota.
+    pub client_key: ClientKeySource,
+    /// Peers whose forwarded-address header is believed (`client_key = { forwarded = … }`).
+    pub trusted_proxies: Vec<std::net::IpAddr>,
+    /// Smallest voxel a session may ask for, metres: memory grows with the inverse cube.
+    pub min_voxel_size_m: f64,
+    /// Voxel blocks (8³ voxels, about 6 KiB each) one frame may allocate.
+    pub max_blocks_per_frame: usize,
 }
 
 impl Default for SessionLimitsConfig {
@@ -72,6 +118,13 @@ impl Default for SessionLimitsConfig {
             max_total_memory_bytes: 2 << 30,
             idle_ttl_s: 300.0,
             sweep_interval_s: 5.0,
+            max_sessions_per_client: 8,
+            client_key: ClientKeySource::Peer,
+            trusted_proxies: Vec::new(),
+            // Half the default 2 mm: below it a tabletop object needs hundreds of MB.
+            min_voxel_size_m: 0.001,
+            // About 96 MiB: several times what a close 1280×720 view of an object allocates.
+            max_blocks_per_frame: 16_384,
         }
     }
 }
@@ -102,6 +155,11 @@ pub struct ServiceConfig {
     pub default_max_grasps: u32,
     /// How many recent plans the dashboard keeps (with their heatmaps).
     pub recent_plans: usize,
+    /// Who may read plan artefacts.
+    pub plan_artefacts: ArtefactPolicy,
+    /// On SIGTERM, how long open streams and calls may run before they are ended with
+    /// UNAVAILABLE and the process exits, seconds (Kubernetes kills at 30 s by default).
+    pub drain_deadline_s: f64,
 }
 
 impl Default for ServiceConfig {
@@ -119,6 +177,8 @@ impl Default for ServiceConfig {
             default_gripper: "panda_hand".into(),
             default_max_grasps: 5,
             recent_plans: 20,
+            plan_artefacts: ArtefactPolicy::Token,
+            drain_deadline_s: 20.0,
         }
     }
 }
@@ -161,6 +221,15 @@ impl ServiceConfig {
         if !(s.sweep_interval_s.is_finite() && s.sweep_interval_s > 0.0) {
             return bad("sessions.sweep_interval_s must be positive");
         }
+        if s.max_sessions_per_client == 0 || s.max_blocks_per_frame == 0 {
+            return bad("sessions.max_sessions_per_client and max_blocks_per_frame must be positive");
+        }
+        if !(s.min_voxel_size_m.is_finite() && s.min_voxel_size_m >= 1e-4) {
+            return bad("sessions.min_voxel_size_m must be at least 0.0001");
+        }
+        if !(self.drain_deadline_s.is_finite() && self.drain_deadline_s >= 0.0) {
+            return bad("drain_deadline_s must be a non-negative number of seconds");
+        }
         if self.max_http_body_bytes == 0 || self.max_grpc_message_bytes == 0 {
             return bad("max_http_body_bytes and max_grpc_message_bytes must be positive");
         }
@@ -186,6 +255,28 @@ mod tests {
         assert_eq!(config.sessions.max_frames_per_session, 32);
         assert_eq!(config.http_addr.port(), 8080);
         assert!(ServiceConfig::from_toml("no_such_key = 1").is_err());
+    }
+
+    #[test]
+    fn client_keys_and_artefact_policies_parse() {
+        let config = ServiceConfig::from_toml(
+            "plan_artefacts = \"capability\"\n[sessions]\nclient_key = { metadata = \"x-robot-id\" }\n",
+        )
+        .unwrap();
+        assert_eq!(config.plan_artefacts, ArtefactPolicy::Capability);
+        assert_eq!(
+            config.sessions.client_key,
+            ClientKeySource::Metadata("x-robot-id".into())
+        );
+        let config = ServiceConfig::from_toml(
+            "[sessions]\nclient_key = { forwarded = \"x-forwarded-for\" }\ntrusted_proxies = [\"10.0.0.1\"]\n",
+        )
+        .unwrap();
+        assert_eq!(config.sessions.trusted_proxies.len(), 1);
+        let defaults = ServiceConfig::default();
+        assert_eq!(defaults.plan_artefacts, ArtefactPolicy::Token);
+        assert_eq!(defaults.sessions.client_key, ClientKeySource::Peer);
+        assert_eq!(defaults.drain_deadline_s, 20.0);
     }
 
     #[test]

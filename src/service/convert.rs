@@ -1,15 +1,25 @@
 //! Wire ↔ core conversions. Decoding validates everything a client controls (buffer sizes,
 //! intrinsics, poses, keypoints, limits) before any core code sees it, so the core gets
 //! only well-formed values and a bad frame becomes INVALID_ARGUMENT, never a panic.
+//! Requests decode into the service's own types (`api.rs`), which is all `App` takes.
 
+use super::api::{
+    self, ClientId, ClosedSession, OpenSession, OutcomeReport, PlanGrasps, PlannedGrasps,
+    SessionLimits,
+};
 use super::errors::ServiceError;
+use super::models::ModelRow;
 use super::proto::v1 as pb;
+use crate::pipeline::{IntegrateReport, Observation};
 use crate::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
 use crate::geometry::{pose_from_parts, pose_to_parts, Isometry3, Plane, Point3, Vector3};
 use std::collections::BTreeMap;
 
 /// Longest keypoint name accepted (class definitions use short snake_case names).
 const MAX_KEYPOINT_NAME_LEN: usize = 64;
+/// Farthest a given 3-D keypoint may be from the world origin, metres: a robot's workspace
+/// is a few metres; 1e308 is finite but no position.
+const MAX_KEYPOINT_DISTANCE_M: f64 = 100.0;
 
 fn invalid(message: impl Into<String>) -> ServiceError {
     ServiceError::InvalidArgument(message.into())
@@ -184,6 +194,13 @@ pub fn frame_from_pb(frame: &pb::Frame) -> Result<(Frame, BTreeMap<String, Point
             .as_ref()
             .ok_or_else(|| invalid(format!("3-D keypoint {:?} has no position", kp.name)))?;
         let position = vector_from_pb(position, &format!("3-D keypoint {:?}", kp.name))?;
+        if position.norm() > MAX_KEYPOINT_DISTANCE_M {
+            return Err(invalid(format!(
+                "3-D keypoint {:?} is {:.3e} m from the world origin, more than {MAX_KEYPOINT_DISTANCE_M} m",
+                kp.name,
+                position.norm()
+            )));
+        }
         keypoints_3d.insert(kp.name.clone(), Point3::from(position));
     }
     let frame = Frame {
@@ -201,10 +218,150 @@ pub fn frame_from_pb(frame: &pb::Frame) -> Result<(Frame, BTreeMap<String, Point
 fn check_keypoint_name(name: &str) -> Result<(), ServiceError> {
     if name.is_empty() || name.len() > MAX_KEYPOINT_NAME_LEN {
         return Err(invalid(format!(
-            "keypoint name {name:?} must have 1 to {MAX_KEYPOINT_NAME_LEN} characters"
+            "keypoint name {} must have 1 to {MAX_KEYPOINT_NAME_LEN} characters",
+            api::echo(name)
         )));
     }
     Ok(())
+}
+
+/// A wire frame as the core's [`Observation`].
+pub fn observation_from_pb(frame: &pb::Frame) -> Result<Observation, ServiceError> {
+    let (frame, keypoints_3d) = frame_from_pb(frame)?;
+    Ok(Observation {
+        frame,
+        keypoints_3d,
+    })
+}
+
+/// `OpenSessionRequest` → [`OpenSession`] of `client`.
+pub fn open_session_from_pb(
+    req: &pb::OpenSessionRequest,
+    client: ClientId,
+) -> Result<OpenSession, ServiceError> {
+    api::check_len("object_class", &req.object_class, api::MAX_NAME_LEN)?;
+    api::check_len("gripper", &req.gripper, api::MAX_NAME_LEN)?;
+    let voxel = req.voxel_size_m;
+    if !(voxel == 0.0 || (voxel.is_finite() && voxel > 0.0)) {
+        return Err(invalid(format!(
+            "voxel_size_m must be positive (or 0 for the default), got {voxel}"
+        )));
+    }
+    Ok(OpenSession {
+        object_class: req.object_class.clone(),
+        table: plane_from_pb(req.table.as_ref())?,
+        world_from_base: match &req.world_from_base {
+            Some(pose) => Some(pose_from_pb(Some(pose), "world_from_base")?),
+            None => None,
+        },
+        voxel_size_m: (voxel > 0.0).then_some(voxel),
+        gripper: (!req.gripper.is_empty()).then(|| req.gripper.clone()),
+        client,
+    })
+}
+
+/// Wire limits.
+pub fn limits_to_pb(limits: &SessionLimits) -> pb::SessionLimits {
+    pb::SessionLimits {
+        max_frames: limits.max_frames,
+        max_frame_pixels: limits.max_frame_pixels,
+        max_memory_bytes: limits.max_memory_bytes,
+        idle_ttl_s: limits.idle_ttl_s,
+    }
+}
+
+/// Adds one fused frame's report to a stream's summary.
+pub fn add_integrate_report(summary: &mut pb::StreamFramesResponse, report: &IntegrateReport) {
+    summary.frames_accepted += 1;
+    summary.frames_total = report.frames_total;
+    summary.pixels_used += report.pixels_used;
+    summary.pixels_dropped += report.pixels_dropped;
+    summary.blocks_allocated += report.blocks_allocated;
+    summary.block_count = report.block_count;
+    summary.memory_bytes = report.memory_bytes;
+}
+
+/// `PlanGraspRequest` → [`PlanGrasps`].
+pub fn plan_request_from_pb(req: &pb::PlanGraspRequest) -> Result<PlanGrasps, ServiceError> {
+    api::check_len("session_id", &req.session_id, api::MAX_ID_LEN)?;
+    api::check_len("task", &req.task, api::MAX_NAME_LEN)?;
+    Ok(PlanGrasps {
+        session_id: req.session_id.clone(),
+        task: req.task.clone(),
+        baseline: plan_mode_from_pb(req.mode)? == PlanMode::Baseline,
+        max_grasps: (req.max_grasps > 0).then_some(req.max_grasps),
+        seed: req.seed,
+        weights: req.weights.as_ref().map(|w| [w.w1, w.w2, w.w3]),
+    })
+}
+
+/// [`PlannedGrasps`] → `PlanGraspResponse`.
+pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
+    let report = &planned.report;
+    pb::PlanGraspResponse {
+        plan_id: planned.plan_id.clone(),
+        grasps: report
+            .output
+            .grasps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| grasp_to_pb(i + 1, g))
+            .collect(),
+        keypoints: report
+            .keypoints
+            .iter()
+            .map(|(name, p)| pb::Keypoint3d {
+                name: name.clone(),
+                position: Some(point_to_pb(p)),
+            })
+            .collect(),
+        missing_keypoints: planned.missing_keypoints.clone(),
+        model_id: planned.model_id.clone(),
+        model_version: planned.model_version,
+        timings_ms: report
+            .timings
+            .stages()
+            .into_iter()
+            .map(|(stage, ms)| (stage.to_string(), ms))
+            .collect(),
+        dropped: report
+            .dropped
+            .iter()
+            .map(|(reason, n)| (reason.key().to_string(), *n as u64))
+            .collect(),
+    }
+}
+
+/// `ReportOutcomeRequest` → [`OutcomeReport`].
+pub fn outcome_from_pb(req: &pb::ReportOutcomeRequest) -> OutcomeReport {
+    OutcomeReport {
+        session_id: req.session_id.clone(),
+        plan_id: req.plan_id.clone(),
+        grasp_rank: req.grasp_rank,
+        held: req.held,
+        task_met: req.task_met,
+        note: req.note.clone(),
+    }
+}
+
+/// [`ClosedSession`] → `CloseSessionResponse`.
+pub fn closed_to_pb(closed: &ClosedSession) -> pb::CloseSessionResponse {
+    pb::CloseSessionResponse {
+        frames_fused: closed.frames_fused,
+        plans: closed.plans,
+        outcomes: closed.outcomes,
+    }
+}
+
+/// A model row as the wire's `ModelInfo`.
+pub fn model_info_to_pb(row: &ModelRow) -> pb::ModelInfo {
+    pb::ModelInfo {
+        object_class: row.class.clone(),
+        task: row.task.clone(),
+        model_id: row.model_id.clone(),
+        version: row.version,
+        exemplar_count: row.exemplar_ids.len() as u32,
+    }
 }
 
 /// Encodes a core frame for the wire (used by the demo, tests and the load generator).
@@ -391,6 +548,15 @@ mod tests {
             .y = f64::NAN;
         let err = frame_from_pb(&wire).unwrap_err();
         assert!(err.to_string().contains("non-finite"), "{err}");
+
+        // Finite but absurd given keypoints are the client's fault, not a scoring failure.
+        let mut far = BTreeMap::new();
+        far.insert("top".to_string(), Point3::new(1e308, 0.0, 0.0));
+        let err = frame_from_pb(&frame_to_pb(&frame, &far, false)).unwrap_err();
+        assert!(
+            matches!(err, ServiceError::InvalidArgument(ref m) if m.contains("from the world origin")),
+            "{err}"
+        );
 
         let wire = frame_to_pb(&frame, &BTreeMap::new(), false);
         assert!(matches!(

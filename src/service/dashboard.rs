@@ -26,8 +26,8 @@ table{border-collapse:collapse;margin-bottom:1.5em}td,th{border:1px solid #ccc;p
 th{background:#eee}h1{margin-bottom:0}.muted{color:#777}.plans{display:flex;flex-wrap:wrap;gap:1em}\
 .plan{background:#fff;border:1px solid #ccc;padding:.5em}.plan img{width:320px;display:block}";
 
-/// The page.
-pub fn render(app: &App) -> String {
+/// The page; the recent plans (with links to their artefacts) only when `show_plans`.
+pub fn render(app: &App, show_plans: bool) -> String {
     let mut html = String::new();
     let _ = write!(
         html,
@@ -59,8 +59,8 @@ pub fn render(app: &App) -> String {
             let _ = write!(
                 html,
                 "<tr><td><code>{short_id}…</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
-                escape(&s.object_class),
-                s.frames_fused,
+                escape(&s.object.class().name),
+                s.object.frames_fused(),
                 s.plans.len(),
                 s.outcomes.len(),
                 idle.as_secs_f64()
@@ -77,11 +77,11 @@ pub fn render(app: &App) -> String {
                 let _ = write!(
                     html,
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                    escape(&m.object_class),
+                    escape(&m.class),
                     escape(&m.task),
                     escape(&m.model_id),
                     m.version,
-                    m.exemplar_count
+                    m.exemplar_ids.len()
                 );
             }
             html.push_str("</table>");
@@ -117,7 +117,9 @@ pub fn render(app: &App) -> String {
 
     let plans = app.recent_plans();
     let _ = write!(html, "<h2>Recent plans ({})</h2>", plans.len());
-    if plans.is_empty() {
+    if !show_plans {
+        html.push_str("<p class=\"muted\">The plan list is shown to admins only (see <code>plan_artefacts</code>).</p>");
+    } else if plans.is_empty() {
         html.push_str("<p class=\"muted\">No plan yet.</p>");
     } else {
         html.push_str("<div class=\"plans\">");

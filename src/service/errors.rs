@@ -13,6 +13,7 @@ use crate::grasp::GraspError;
 use crate::keypoints::KeypointError;
 use crate::pipeline::perceive::PerceiveError;
 use crate::pipeline::plan::PipelineError;
+use crate::pipeline::SessionError;
 use crate::robot::RobotError;
 use crate::store::StoreError;
 use crate::task_model::TaskModelError;
@@ -110,15 +111,35 @@ impl ServiceError {
     }
 }
 
+/// Longest status message sent, bytes: messages travel in HTTP/2 headers, and a client's
+/// header limit (16 KiB by default in most stacks) must never be what fails.
+pub const MAX_STATUS_MESSAGE_BYTES: usize = 1024;
+
+/// `message`, cut on a character boundary to at most `max` bytes (marked with `…`).
+pub fn bounded(message: &str, max: usize) -> String {
+    if message.len() <= max {
+        return message.to_string();
+    }
+    let mut cut = max.saturating_sub('…'.len_utf8());
+    while !message.is_char_boundary(cut) {
+        cut -= 1;
+    }
+    format!("{}…", &message[..cut])
+}
+
 impl From<ServiceError> for tonic::Status {
     fn from(err: ServiceError) -> Self {
-        tonic::Status::new(err.grpc_code(), err.to_string())
+        tonic::Status::new(
+            err.grpc_code(),
+            bounded(&err.to_string(), MAX_STATUS_MESSAGE_BYTES),
+        )
     }
 }
 
 impl IntoResponse for ServiceError {
     fn into_response(self) -> Response {
-        let body = serde_json::json!({ "error": self.kind(), "message": self.to_string() });
+        let message = bounded(&self.to_string(), MAX_STATUS_MESSAGE_BYTES);
+        let body = serde_json::json!({ "error": self.kind(), "message": message });
         (self.http_status(), axum::Json(body)).into_response()
     }
 }
@@ -190,7 +211,9 @@ impl From<GraspError> for ServiceError {
             GraspError::Surface(_) | GraspError::Mesh(_) => {
                 ServiceError::FailedPrecondition(err.to_string())
             }
-            GraspError::TaskScores(_) => ServiceError::Internal(err.to_string()),
+            // Scores that do not fit the surface come from the client's keypoints (a
+            // degenerate or absurd skeleton gives non-finite scores).
+            GraspError::TaskScores(_) => ServiceError::InvalidArgument(err.to_string()),
         }
     }
 }
@@ -238,17 +261,53 @@ impl From<PerceiveError> for ServiceError {
     }
 }
 
+impl ServiceError {
+    /// The same class with another message.
+    fn with_message(self, message: String) -> ServiceError {
+        use ServiceError as E;
+        match self {
+            E::NotFound(_) => E::NotFound(message),
+            E::InvalidArgument(_) => E::InvalidArgument(message),
+            E::FailedPrecondition(_) => E::FailedPrecondition(message),
+            E::ResourceExhausted(_) => E::ResourceExhausted(message),
+            E::Unauthenticated(_) => E::Unauthenticated(message),
+            E::PermissionDenied(_) => E::PermissionDenied(message),
+            E::DeadlineExceeded(_) => E::DeadlineExceeded(message),
+            E::Unavailable(_) => E::Unavailable(message),
+            E::PayloadTooLarge(_) => E::PayloadTooLarge(message),
+            E::Internal(_) => E::Internal(message),
+        }
+    }
+}
+
 impl From<PipelineError> for ServiceError {
     fn from(err: PipelineError) -> Self {
+        let message = err.to_string();
         match err {
             PipelineError::Grasp(grasp) => grasp.into(),
             // The frames did not show a keypoint the task model needs.
-            PipelineError::MissingKeypoints { .. } => {
-                ServiceError::FailedPrecondition(err.to_string())
+            PipelineError::MissingKeypoints { .. } => ServiceError::FailedPrecondition(message),
+            // The model's own error decides (coinciding or non-finite keypoints are the
+            // client's); the message keeps the model's name.
+            PipelineError::Scoring { source, .. } => {
+                ServiceError::from(source).with_message(message)
             }
-            PipelineError::Scoring { .. } | PipelineError::NoTaskModel => {
-                ServiceError::Internal(err.to_string())
-            }
+            // The service always resolves a model unless it plans the baseline.
+            PipelineError::NoTaskModel => ServiceError::Internal(message),
+        }
+    }
+}
+
+impl From<SessionError> for ServiceError {
+    fn from(err: SessionError) -> Self {
+        match err {
+            SessionError::FrameTooLarge { .. }
+            | SessionError::SessionMemory { .. }
+            | SessionError::PoolMemory { .. } => ServiceError::ResourceExhausted(err.to_string()),
+            SessionError::Fusion(e) => e.into(),
+            SessionError::Perceive(e) => e.into(),
+            SessionError::Scene(e) => e.into(),
+            SessionError::Plan(e) => e.into(),
         }
     }
 }
@@ -277,5 +336,121 @@ mod tests {
         let full = ServiceError::ResourceExhausted("sessions".into());
         assert_eq!(full.grpc_code(), tonic::Code::ResourceExhausted);
         assert_eq!(full.http_status().as_u16(), 429);
+    }
+
+    /// Every error a client's request can cause, and the code it must get: the client's
+    /// faults are INVALID_ARGUMENT (or a precondition / limit), never INTERNAL.
+    #[test]
+    fn client_faults_are_never_internal() {
+        use tonic::Code;
+        let coincide = || TaskModelError::CoincidingKeypoints {
+            a: "rim".into(),
+            b: "base".into(),
+            distance_mm: 0.0,
+        };
+        let table: Vec<(ServiceError, Code)> = vec![
+            (
+                PipelineError::Scoring {
+                    model: "cup/pour".into(),
+                    source: coincide(),
+                }
+                .into(),
+                Code::InvalidArgument,
+            ),
+            (
+                PipelineError::Scoring {
+                    model: "cup/pour".into(),
+                    source: TaskModelError::NotFinite("keypoint rim".into()),
+                }
+                .into(),
+                Code::InvalidArgument,
+            ),
+            (
+                GraspError::TaskScores("score 3 is NaN".into()).into(),
+                Code::InvalidArgument,
+            ),
+            (
+                GraspError::InvalidConfig("weights".into()).into(),
+                Code::InvalidArgument,
+            ),
+            (
+                PipelineError::MissingKeypoints {
+                    model: "cup/pour".into(),
+                    missing: vec!["rim".into()],
+                }
+                .into(),
+                Code::FailedPrecondition,
+            ),
+            (
+                SessionError::FrameTooLarge { limit: 10 }.into(),
+                Code::ResourceExhausted,
+            ),
+            (
+                SessionError::SessionMemory {
+                    needed: 1,
+                    held: 2,
+                    limit: 2,
+                }
+                .into(),
+                Code::ResourceExhausted,
+            ),
+            (
+                SessionError::PoolMemory {
+                    needed: 1,
+                    used: 2,
+                    limit: 2,
+                }
+                .into(),
+                Code::ResourceExhausted,
+            ),
+            (
+                SessionError::Fusion(FusionError::BadPose).into(),
+                Code::InvalidArgument,
+            ),
+            (
+                SessionError::Perceive(PerceiveError::EmptySurface).into(),
+                Code::FailedPrecondition,
+            ),
+            (
+                SessionError::Plan(PipelineError::Scoring {
+                    model: "cup/pour".into(),
+                    source: coincide(),
+                })
+                .into(),
+                Code::InvalidArgument,
+            ),
+            (
+                KeypointError::BadName {
+                    what: "keypoint",
+                    name: "X".into(),
+                    why: "uppercase".into(),
+                }
+                .into(),
+                Code::InvalidArgument,
+            ),
+            (PoseError::NotFinite.into(), Code::InvalidArgument),
+            (
+                FusionError::Config("voxel".into()).into(),
+                Code::InvalidArgument,
+            ),
+        ];
+        for (err, code) in table {
+            assert_eq!(err.grpc_code(), code, "{err}");
+        }
+        let scoring: ServiceError = PipelineError::Scoring {
+            model: "cup/pour".into(),
+            source: coincide(),
+        }
+        .into();
+        assert!(scoring.to_string().contains("cup/pour"), "{scoring}");
+    }
+
+    #[test]
+    fn status_messages_are_bounded() {
+        let huge = ServiceError::NotFound("é".repeat(50_000));
+        let status = tonic::Status::from(huge);
+        assert!(status.message().len() <= MAX_STATUS_MESSAGE_BYTES);
+        assert!(status.message().ends_with('…'));
+        assert_eq!(bounded("short", 10), "short");
     }
 }

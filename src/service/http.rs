@@ -7,6 +7,7 @@
 //! body limit answers 413.
 
 use super::app::App;
+use super::config::ArtefactPolicy;
 use super::errors::ServiceError;
 use super::{dashboard, metrics, openapi};
 use axum::body::Bytes;
@@ -109,8 +110,19 @@ async fn healthz() -> &'static str {
 async fn readyz(State(app): State<Arc<App>>) -> Response {
     if app.is_ready() {
         (StatusCode::OK, "ready\n").into_response()
+    } else if app.is_draining() {
+        ServiceError::Unavailable("the server is shutting down".into()).into_response()
     } else {
         ServiceError::Unavailable("models are not loaded yet".into()).into_response()
+    }
+}
+
+/// Applies the plan-artefact policy to a request for one plan's artefacts (or the plan
+/// list): the token policy wants the admin token, the capability policy only the id.
+fn may_read_artefacts(app: &App, headers: &HeaderMap) -> Result<(), ServiceError> {
+    match app.config.plan_artefacts {
+        ArtefactPolicy::Token => require_admin(app, headers),
+        ArtefactPolicy::Off | ArtefactPolicy::Capability => Ok(()),
     }
 }
 
@@ -130,35 +142,52 @@ async fn openapi_json() -> Json<serde_json::Value> {
     Json(openapi::document())
 }
 
-async fn dashboard_page(State(app): State<Arc<App>>) -> Html<String> {
-    Html(dashboard::render(&app))
+async fn dashboard_page(State(app): State<Arc<App>>, headers: HeaderMap) -> Html<String> {
+    // The plan list links artefacts: under the token policy only an admin sees it; under
+    // the capability policy nobody does (the ids are the capabilities).
+    let show_plans = match app.config.plan_artefacts {
+        ArtefactPolicy::Token => require_admin(&app, &headers).is_ok(),
+        ArtefactPolicy::Off | ArtefactPolicy::Capability => false,
+    };
+    Html(dashboard::render(&app, show_plans))
 }
 
 async fn heatmap_png(
     State(app): State<Arc<App>>,
+    headers: HeaderMap,
     Path(plan_id): Path<String>,
 ) -> Result<Response, ServiceError> {
+    may_read_artefacts(&app, &headers)?;
     let png = app.plan_heatmap_png(&plan_id)?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
 }
 
 async fn surface_ply(
     State(app): State<Arc<App>>,
+    headers: HeaderMap,
     Path(plan_id): Path<String>,
 ) -> Result<Response, ServiceError> {
+    may_read_artefacts(&app, &headers)?;
     let ply = app.plan_surface_ply(&plan_id)?;
     Ok(([(header::CONTENT_TYPE, "application/octet-stream")], ply).into_response())
 }
 
 async fn list_models(State(app): State<Arc<App>>) -> Result<Json<serde_json::Value>, ServiceError> {
-    app.models_json().map(Json)
+    let rows = app.list_models()?;
+    Ok(Json(serde_json::json!({ "models": rows })))
 }
 
 async fn get_model(
     State(app): State<Arc<App>>,
     Path((class, task)): Path<(String, String)>,
 ) -> Result<Json<serde_json::Value>, ServiceError> {
-    app.model_json(&class, &task).map(Json)
+    let row = app.model(&class, &task)?;
+    to_json(&row).map(Json)
+}
+
+/// A value as a JSON body; failing to serialise our own type is our bug.
+fn to_json<T: serde::Serialize>(value: &T) -> Result<serde_json::Value, ServiceError> {
+    serde_json::to_value(value).map_err(|e| ServiceError::Internal(e.to_string()))
 }
 
 /// Parses a JSON body; any syntax or schema error is the client's (400).
@@ -175,7 +204,13 @@ async fn post_exemplar(
     require_admin(&app, &headers)?;
     let body = body.map_err(body_error)?;
     let exemplar: crate::task_model::Exemplar = parse_json(&body)?;
-    let created = app.add_exemplar(exemplar).await?;
+    let added = app.add_exemplar(exemplar).await?;
+    let created = serde_json::json!({
+        "id": added.exemplar_id,
+        "model_id": added.model.id(),
+        "version": added.model.version,
+        "exemplar_ids": added.model.exemplar_ids,
+    });
     Ok((StatusCode::CREATED, Json(created)).into_response())
 }
 
@@ -183,7 +218,7 @@ async fn get_exemplar(
     State(app): State<Arc<App>>,
     Path(id): Path<String>,
 ) -> Result<Json<serde_json::Value>, ServiceError> {
-    app.exemplar_json(&id).map(Json)
+    to_json(&app.exemplar(&id)?).map(Json)
 }
 
 async fn delete_exemplar(
@@ -192,7 +227,12 @@ async fn delete_exemplar(
     Path(id): Path<String>,
 ) -> Result<Json<serde_json::Value>, ServiceError> {
     require_admin(&app, &headers)?;
-    app.delete_exemplar(&id).await.map(Json)
+    let model = app.delete_exemplar(&id).await?;
+    Ok(Json(serde_json::json!({
+        "deleted": id,
+        "model_id": model.id(),
+        "version": model.version,
+    })))
 }
 
 /// A body that could not be read: too large (413) or broken.

@@ -12,6 +12,7 @@
 //! admin ──HTTP──▶ http.rs ──┘    model registry)    └─▶ task_model registry (retrain)
 //! ```
 
+pub mod api;
 pub mod app;
 pub mod artefacts;
 pub mod config;

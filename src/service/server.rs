@@ -2,8 +2,13 @@
 //!
 //! [`run`] takes listeners that are already bound (so tests bind port 0 and read the port
 //! back) and a shutdown future (so `serve` passes ctrl-c/SIGTERM and tests pass a oneshot).
-//! When the future resolves, both servers stop accepting connections, finish the requests in
-//! flight, and `run` returns.
+//!
+//! Shutdown drains within a deadline, because an orchestrator kills a pod that takes too
+//! long (Kubernetes after 30 s): when the future resolves, readiness (gRPC health and
+//! `/readyz`) turns NOT_SERVING at once, new sessions are refused and both servers stop
+//! accepting connections. Requests in flight may finish until `drain_deadline_s`; then
+//! open streams and plans still running end with UNAVAILABLE, and `run` returns (a second
+//! later at most, whatever a client does) so the process exits 0.
 
 use super::app::App;
 use super::grpc::GrpcService;
@@ -14,6 +19,7 @@ use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
+use axum::http as hyper_http;
 use tokio::sync::watch;
 
 /// Serves gRPC on `grpc_listener` and HTTP on `http_listener` until `shutdown` resolves.
@@ -44,15 +50,28 @@ pub async fn run_app(
 
     // One shutdown signal fanned out to both servers and the sweeper.
     let (stop_tx, stop_rx) = watch::channel(false);
-    tokio::spawn(async move {
-        shutdown.await;
-        let _ = stop_tx.send(true);
-    });
+    let (health_reporter, health_service) = tonic_health::server::health_reporter();
+    let drain = Duration::from_secs_f64(app.config.drain_deadline_s);
+    {
+        let app = app.clone();
+        let health = health_reporter.clone();
+        tokio::spawn(async move {
+            shutdown.await;
+            app.start_draining();
+            health
+                .set_not_serving::<GraspPlannerServer<GrpcService>>()
+                .await;
+            health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
+            tracing::info!(drain_deadline_s = drain.as_secs_f64(), "draining");
+            let _ = stop_tx.send(true);
+            tokio::time::sleep(drain).await;
+            app.end_drain();
+        });
+    }
     let stopped = |mut rx: watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|stop| *stop).await;
     };
 
-    let (health_reporter, health_service) = tonic_health::server::health_reporter();
     let max_message = app.config.max_grpc_message_bytes;
     let planner = GraspPlannerServer::new(GrpcService::new(app.clone()))
         .max_decoding_message_size(max_message)
@@ -78,6 +97,9 @@ pub async fn run_app(
     }
 
     let grpc = tonic::transport::Server::builder()
+        .layer(tower::util::MapResponseLayer::new(
+            malformed_is_invalid_argument::<tonic::body::Body>,
+        ))
         .add_service(health_service)
         .add_service(reflection_v1)
         .add_service(reflection_v1alpha)
@@ -105,10 +127,47 @@ pub async fn run_app(
     };
 
     tracing::info!(%grpc_addr, %http_addr, ready = app.is_ready(), "keygrasp serving");
-    let (grpc_result, http_result) = tokio::join!(grpc, http);
+    let servers = async { tokio::join!(grpc, http) };
+    // A client that keeps its connection open after its stream was ended must not hold
+    // the process past the deadline: a second after it, stop waiting.
+    let hard_stop = {
+        let drained = app.drain_over();
+        async move {
+            drained.await;
+            tokio::time::sleep(Duration::from_secs(1)).await;
+        }
+    };
+    let finished = tokio::select! {
+        results = servers => Some(results),
+        () = hard_stop => None,
+    };
     sweeper.abort();
-    grpc_result.map_err(|e| ServiceError::Internal(format!("gRPC server: {e}")))?;
-    http_result.map_err(|e| io("HTTP server", e))?;
-    tracing::info!("keygrasp stopped");
+    match finished {
+        Some((grpc_result, http_result)) => {
+            grpc_result.map_err(|e| ServiceError::Internal(format!("gRPC server: {e}")))?;
+            http_result.map_err(|e| io("HTTP server", e))?;
+            tracing::info!("keygrasp stopped");
+        }
+        None => tracing::warn!("drain deadline passed with connections still open; stopped"),
+    }
     Ok(())
+}
+
+/// tonic answers a request it cannot decode with INTERNAL before any handler runs; a
+/// malformed message is the client's fault, so the status becomes INVALID_ARGUMENT.
+fn malformed_is_invalid_argument<B>(
+    mut response: hyper_http::Response<B>,
+) -> hyper_http::Response<B> {
+    let headers = response.headers_mut();
+    let internal = headers
+        .get("grpc-status")
+        .is_some_and(|v| v.as_bytes() == b"13");
+    let decode = headers.get("grpc-message").is_some_and(|v| {
+        let m = v.as_bytes();
+        m.starts_with(b"failed to decode") || m.starts_with(b"failed%20to%20decode")
+    });
+    if internal && decode {
+        headers.insert("grpc-status", hyper_http::HeaderValue::from_static("3"));
+    }
+    response
 }

@@ -1,0 +1,207 @@
+//! Planning on a session, off the async workers: resolve the model, plan on the session's
+//! [`ObjectSession`](crate::pipeline::ObjectSession), record the plan, render its artefacts.
+
+use super::{App, RecentPlan};
+use crate::grasp::{Gripper, PlannerConfig};
+use crate::keypoints::ClassDef;
+use crate::pipeline::{PlanRequest, SessionPlan, TaskScorer};
+use crate::robot::Reachability;
+use crate::service::api::{check_len, echo, PlanGrasps, PlannedGrasps, MAX_NAME_LEN};
+use crate::service::artefacts;
+use crate::service::config::ArtefactPolicy;
+use crate::service::errors::ServiceError;
+use crate::service::metrics;
+use crate::service::session::{PlanSummary, Session};
+use crate::service::sessions::lock;
+use crate::task_model::ResolvedModel;
+use std::sync::{Arc, Mutex};
+use std::time::Instant;
+
+/// Most grasps one plan may return.
+const MAX_GRASPS: usize = 100;
+
+impl App {
+    /// Plans grasps for a task on a session's fused frames, off the async workers.
+    pub async fn plan(self: &Arc<Self>, req: PlanGrasps) -> Result<PlannedGrasps, ServiceError> {
+        check_len("task", &req.task, MAX_NAME_LEN)?;
+        let session = self.session(&req.session_id)?;
+        let config = self.planner_config(&req)?;
+        let app = self.clone();
+        let start = Instant::now();
+        let planned = tokio::task::spawn_blocking(move || {
+            tracing::info_span!("plan", task = %echo(&req.task))
+                .in_scope(|| app.plan_on(&session, &req, config))
+        })
+        .await
+        .map_err(ServiceError::from_join)??;
+        tracing::info!(
+            elapsed_ms = start.elapsed().as_secs_f64() * 1000.0,
+            "planned"
+        );
+        Ok(planned)
+    }
+
+    /// The planner settings a request asks for, validated.
+    fn planner_config(&self, req: &PlanGrasps) -> Result<PlannerConfig, ServiceError> {
+        let max_grasps = match req.max_grasps {
+            None | Some(0) => self.config.default_max_grasps as usize,
+            Some(n) => n as usize,
+        };
+        if max_grasps > MAX_GRASPS {
+            return Err(ServiceError::InvalidArgument(format!(
+                "max_grasps {max_grasps} is more than {MAX_GRASPS}"
+            )));
+        }
+        let mut config = PlannerConfig {
+            baseline: req.baseline,
+            max_grasps,
+            seed: req.seed,
+            ..PlannerConfig::default()
+        };
+        if let Some(w) = req.weights {
+            config.weights = w;
+        }
+        // The planner's own check gives the message (weights sum to 1, non-negative, ...).
+        config.effective_weights()?;
+        Ok(config)
+    }
+
+    /// Resolves the model, plans on the session's object and records the plan.
+    fn plan_on(
+        &self,
+        session: &Mutex<Session>,
+        req: &PlanGrasps,
+        config: PlannerConfig,
+    ) -> Result<PlannedGrasps, ServiceError> {
+        let models = self.models()?;
+        let mut session = lock(session);
+        let class = session.object.class().clone();
+        if !class.tasks.contains(&req.task) {
+            return Err(ServiceError::NotFound(format!(
+                "class {:?} has no task {}; its tasks are {}",
+                class.name,
+                echo(&req.task),
+                class.tasks.join(", ")
+            )));
+        }
+        if session.object.frames_fused() == 0 {
+            return Err(ServiceError::FailedPrecondition(
+                "the session has no fused frame yet: stream frames before planning".into(),
+            ));
+        }
+        let gripper = models.gripper(&session.gripper)?.clone();
+        let reach = Reachability::new(
+            models.robot.clone(),
+            session.world_from_base,
+            gripper.flange_from_tcp()?,
+        )
+        .with_table(Some(*session.object.table()));
+        // The registry as it is now: an upload during this plan does not change it.
+        let registry = models.registry();
+        let resolved: Option<ResolvedModel> = if config.baseline {
+            // The baseline ignores the model, but reports its scores when there is one.
+            registry.resolve(&class.name, &req.task).ok()
+        } else {
+            Some(registry.resolve(&class.name, &req.task)?)
+        };
+        let request = PlanRequest {
+            model: resolved.as_ref().map(|m| m as &dyn TaskScorer),
+            gripper: &gripper,
+            reach: &reach,
+            config,
+        };
+        let plan = tracing::info_span!("plan_grasps").in_scope(|| session.object.plan(&request))?;
+        let planned = self.record(&mut session, req, plan.report.clone(), &plan);
+        drop(session);
+        self.remember(req, &planned, &plan, &gripper, &class);
+        Ok(planned)
+    }
+
+    /// Gives the plan an id, keeps its summary in the session and counts it.
+    fn record(
+        &self,
+        session: &mut Session,
+        req: &PlanGrasps,
+        report: crate::pipeline::PlanReport,
+        plan: &SessionPlan,
+    ) -> PlannedGrasps {
+        for (stage, ms) in report.timings.stages() {
+            metrics::stage_ms(stage, ms);
+        }
+        let (model_id, model_version) = match (&report.model, report.baseline) {
+            (Some(m), false) => (m.id.clone(), m.version),
+            _ => (String::new(), 0),
+        };
+        let (mode, label) = if report.baseline {
+            ("baseline", "baseline".to_string())
+        } else {
+            ("task_model", format!("{model_id}@{model_version}"))
+        };
+        metrics::plan(mode, &label);
+        let plan_id = new_plan_id();
+        session.plans.push(PlanSummary {
+            plan_id: plan_id.clone(),
+            task: req.task.clone(),
+            model_id: if report.baseline {
+                "baseline".into()
+            } else {
+                model_id.clone()
+            },
+            model_version,
+            grasps: report.output.grasps.len(),
+        });
+        PlannedGrasps {
+            plan_id,
+            missing_keypoints: plan.perception.keypoints.missing.clone(),
+            report,
+            model_id,
+            model_version,
+        }
+    }
+
+    /// Keeps the plan (and, unless the policy is off, its artefacts) for the dashboard.
+    fn remember(
+        &self,
+        req: &PlanGrasps,
+        planned: &PlannedGrasps,
+        plan: &SessionPlan,
+        gripper: &Gripper,
+        class: &ClassDef,
+    ) {
+        let report = &planned.report;
+        let (heatmap_png, surface_ply) = if self.config.plan_artefacts == ArtefactPolicy::Off {
+            (None, None)
+        } else {
+            match artefacts::render(&plan.perception, report, class, gripper) {
+                Ok(rendered) => rendered,
+                Err(err) => {
+                    tracing::warn!(error = %err, "cannot render the plan's heatmap");
+                    (None, None)
+                }
+            }
+        };
+        self.remember_plan(RecentPlan {
+            plan_id: planned.plan_id.clone(),
+            session_id: req.session_id.clone(),
+            object_class: class.name.clone(),
+            task: req.task.clone(),
+            model_id: if report.baseline {
+                "baseline".into()
+            } else {
+                planned.model_id.clone()
+            },
+            model_version: planned.model_version,
+            grasps: report.output.grasps.len(),
+            best_score: report.output.grasps.first().map(|g| g.score.total),
+            latency_ms: report.timings.total_ms(),
+            heatmap_png,
+            surface_ply,
+        });
+    }
+}
+
+/// 128 random bits as hex from the OS-seeded generator: under the capability policy a plan
+/// id is what grants access to its artefacts, so it must not be guessable.
+fn new_plan_id() -> String {
+    format!("{:032x}", rand::random::<u128>())
+}
