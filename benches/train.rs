@@ -6,8 +6,8 @@ use criterion::{criterion_group, criterion_main, Criterion};
 use keygrasp::geometry::{Isometry3, UnitQuaternion, Vector3};
 use keygrasp::sim::{make_instance, TRAINING_INSTANCE};
 use keygrasp::store::ModelStore;
-use keygrasp::task_model::defaults::{expert_exemplar, ExpertConfig};
 use keygrasp::task_model::{train, Exemplar};
+use keygrasp::tools::defaults::{expert_exemplar, ExpertConfig};
 use nalgebra::Translation3;
 
 const SHIPPED: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models");

@@ -11,7 +11,11 @@
 //! ```
 //!
 //! `pipeline` chains the stages; `service` (gRPC and HTTP) and the CLI only convert and
-//! call it. No module outside `service` knows about the network.
+//! call it. No module outside `service` knows about the network. `tools` holds what runs
+//! offline only (generating the shipped models from the simulator); `tests/module_graph.rs`
+//! keeps the module graph acyclic and the simulator out of the runtime.
+
+#![warn(missing_docs)]
 
 pub mod camera;
 pub mod capture;
@@ -20,10 +24,12 @@ pub mod fusion;
 pub mod geometry;
 pub mod grasp;
 pub mod keypoints;
+pub mod names;
 pub mod pipeline;
 pub mod robot;
 pub mod service;
 pub mod sim;
 pub mod store;
 pub mod task_model;
+pub mod tools;
 pub mod viz;

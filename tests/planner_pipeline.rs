@@ -9,8 +9,8 @@ use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
 use keygrasp::keypoints::{Keypoints3d, Triangulation};
 use keygrasp::pipeline::plan::{plan, PipelineError, TaskScorer};
-use keygrasp::task_model::TaskModelError;
 use keygrasp::robot::Reachability;
+use keygrasp::task_model::TaskModelError;
 
 /// Scores points by their height relative to the `top` keypoint: 1 within 40 mm of it,
 /// falling linearly to 0 at 80 mm.

@@ -23,8 +23,8 @@ pub use json::FORMAT;
 
 use crate::camera::{DepthImage, Frame, Mask};
 use crate::geometry::ply::{self, PlyError};
+use crate::geometry::Part;
 use crate::geometry::{pose_from_parts, Plane, Point3, PoseJson, TriMesh, Vector3};
-use crate::sim::Part;
 use json::{CaptureJson, FrameJson, GroundTruthJson, PartJson, TableJson};
 use std::collections::BTreeMap;
 use std::path::{Component, Path, PathBuf};

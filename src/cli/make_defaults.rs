@@ -1,10 +1,10 @@
 //! `keygrasp make-defaults`: regenerate the shipped exemplars and task models from sim's
-//! training instance (see `task_model::defaults`).
+//! training instance (see `tools::defaults`).
 
 use anyhow::Context;
 use keygrasp::store::ModelStore;
-use keygrasp::task_model::defaults::{make_defaults, ExpertConfig};
 use keygrasp::task_model::TrainConfig;
+use keygrasp::tools::defaults::{make_defaults, ExpertConfig};
 use std::path::PathBuf;
 
 /// Flags.

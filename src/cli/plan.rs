@@ -123,7 +123,13 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .timings_ms
         .insert("setup".to_string(), report.timings.scene_ms);
     if let Some(png) = &args.png {
-        write_png(png, &planned.perception.extraction, &report, &gripper, class)?;
+        write_png(
+            png,
+            &planned.perception.extraction,
+            &report,
+            &gripper,
+            class,
+        )?;
     }
     if args.json {
         println!(

@@ -185,8 +185,7 @@ impl Bench<'_> {
             let perception = session.perception(spec.seed)?;
             Ok::<_, crate::pipeline::SessionError>((session, perception))
         })();
-        let (session, perception) =
-            perceived.map_err(|e| EvalError::Perception(e.to_string()))?;
+        let (session, perception) = perceived.map_err(|e| EvalError::Perception(e.to_string()))?;
         Ok(Perceived {
             scene,
             perception,

@@ -59,8 +59,7 @@ impl PsdfGrid {
                     for by in lo[1]..=hi[1] {
                         for bx in lo[0]..=hi[0] {
                             let key = [bx, by, bz];
-                            if self.block(&key).is_none() && new.insert(key) && new.len() > limit
-                            {
+                            if self.block(&key).is_none() && new.insert(key) && new.len() > limit {
                                 return new.len();
                             }
                         }

@@ -11,6 +11,7 @@
 mod mesh;
 pub mod neighbours;
 mod obb;
+mod part;
 pub mod ply;
 mod pose;
 mod surface;
@@ -18,6 +19,7 @@ pub mod variation;
 
 pub use mesh::{MeshError, TriMesh};
 pub use obb::OrientedBox;
+pub use part::Part;
 pub use pose::{pose_from_parts, pose_to_parts, PoseError, PoseJson};
 pub use surface::{Surface, SurfaceError};
 

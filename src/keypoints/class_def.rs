@@ -2,7 +2,6 @@
 //! ties keypoints together (sec. III-C). Stored as `models/classes/<class>.json`.
 
 use super::KeypointError;
-use crate::store::validate_name;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -80,14 +79,14 @@ pub struct Borrow {
 }
 
 fn check_name(what: &'static str, name: &str) -> Result<(), KeypointError> {
-    validate_name(name).map_err(|e| KeypointError::BadName {
-        what,
-        name: name.to_string(),
-        why: match e {
-            crate::store::StoreError::BadName { why, .. } => why,
-            other => other.to_string(),
-        },
-    })
+    match crate::names::name_problem(name) {
+        None => Ok(()),
+        Some(why) => Err(KeypointError::BadName {
+            what,
+            name: name.to_string(),
+            why,
+        }),
+    }
 }
 
 fn check_unique_names(

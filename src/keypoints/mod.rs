@@ -41,7 +41,7 @@ pub type Keypoints3d = BTreeMap<String, Point3>;
 /// Why a class definition, keypoint set or frame computation was rejected.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum KeypointError {
-    /// A name (class, keypoint, task, part) breaks the file-name rule of `store::validate_name`.
+    /// A name (class, keypoint, task, part) breaks the file-name rule of `names::name_problem`.
     #[error("bad {what} name {name:?}: {why}")]
     BadName {
         /// Which kind of name.

@@ -21,8 +21,8 @@
 //! detections of them; a non-finite given keypoint is ignored and triangulated instead.
 
 use super::multiview::{dlt, max_ray_angle_rad, refine, Observation};
-use super::Keypoints3d;
 use super::view::KeypointSource;
+use super::Keypoints3d;
 use std::collections::BTreeMap;
 
 /// Views considered when forming pair hypotheses (the most confident first); consensus is
@@ -125,7 +125,11 @@ pub fn triangulate<V: KeypointSource>(
 }
 
 /// The most confident usable detection of `name` in each frame.
-fn collect<V: KeypointSource>(frames: &[V], name: &str, config: &TriangulationConfig) -> Vec<Observation> {
+fn collect<V: KeypointSource>(
+    frames: &[V],
+    name: &str,
+    config: &TriangulationConfig,
+) -> Vec<Observation> {
     frames
         .iter()
         .enumerate()

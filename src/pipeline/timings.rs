@@ -19,7 +19,10 @@ pub fn drop_counts(output: &PlanOutput) -> DropCounts {
     for (key, &n) in &output.dropped {
         match DropReason::from_key(key) {
             Some(reason) => *counts.entry(reason).or_default() += n,
-            None => debug_assert!(false, "the planner dropped candidates for unknown reason {key:?}"),
+            None => debug_assert!(
+                false,
+                "the planner dropped candidates for unknown reason {key:?}"
+            ),
         }
     }
     counts

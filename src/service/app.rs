@@ -331,16 +331,16 @@ impl App {
 
     /// The heatmap PNG of a recent plan (the caller has applied the artefact policy).
     pub fn plan_heatmap_png(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
-        self.recent_plan(plan_id)?.heatmap_png.ok_or_else(|| {
-            ServiceError::NotFound(format!("plan {} has no heatmap", echo(plan_id)))
-        })
+        self.recent_plan(plan_id)?
+            .heatmap_png
+            .ok_or_else(|| ServiceError::NotFound(format!("plan {} has no heatmap", echo(plan_id))))
     }
 
     /// The scored surface PLY of a recent plan (the caller has applied the artefact policy).
     pub fn plan_surface_ply(&self, plan_id: &str) -> Result<Vec<u8>, ServiceError> {
-        self.recent_plan(plan_id)?.surface_ply.ok_or_else(|| {
-            ServiceError::NotFound(format!("plan {} has no surface", echo(plan_id)))
-        })
+        self.recent_plan(plan_id)?
+            .surface_ply
+            .ok_or_else(|| ServiceError::NotFound(format!("plan {} has no surface", echo(plan_id))))
     }
 
     fn recent_plan(&self, plan_id: &str) -> Result<RecentPlan, ServiceError> {

@@ -222,7 +222,9 @@ impl ServiceConfig {
             return bad("sessions.sweep_interval_s must be positive");
         }
         if s.max_sessions_per_client == 0 || s.max_blocks_per_frame == 0 {
-            return bad("sessions.max_sessions_per_client and max_blocks_per_frame must be positive");
+            return bad(
+                "sessions.max_sessions_per_client and max_blocks_per_frame must be positive",
+            );
         }
         if !(s.min_voxel_size_m.is_finite() && s.min_voxel_size_m >= 1e-4) {
             return bad("sessions.min_voxel_size_m must be at least 0.0001");

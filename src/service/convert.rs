@@ -10,9 +10,9 @@ use super::api::{
 use super::errors::ServiceError;
 use super::models::ModelRow;
 use super::proto::v1 as pb;
-use crate::pipeline::{IntegrateReport, Observation};
 use crate::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
 use crate::geometry::{pose_from_parts, pose_to_parts, Isometry3, Plane, Point3, Vector3};
+use crate::pipeline::{IntegrateReport, Observation};
 use std::collections::BTreeMap;
 
 /// Longest keypoint name accepted (class definitions use short snake_case names).
@@ -130,39 +130,7 @@ pub fn frame_from_pb(frame: &pb::Frame) -> Result<(Frame, BTreeMap<String, Point
     };
     intrinsics.validate()?;
     let (width, height) = (k.width, k.height);
-    let depth = frame
-        .depth
-        .as_ref()
-        .ok_or_else(|| invalid("frame.depth is missing"))?;
-    let depth = match &depth.encoding {
-        Some(pb::depth_image::Encoding::U16Le(bytes)) => {
-            if bytes.len() % 2 != 0 {
-                return Err(invalid(format!(
-                    "depth u16_le has {} bytes, not a whole number of u16 values",
-                    bytes.len()
-                )));
-            }
-            let raw: Vec<u16> = bytes
-                .chunks_exact(2)
-                .map(|c| u16::from_le_bytes([c[0], c[1]]))
-                .collect();
-            DepthImage::from_u16(width, height, &raw, depth.depth_scale)?
-        }
-        Some(pb::depth_image::Encoding::F32LeM(bytes)) => {
-            if bytes.len() % 4 != 0 {
-                return Err(invalid(format!(
-                    "depth f32_le_m has {} bytes, not a whole number of f32 values",
-                    bytes.len()
-                )));
-            }
-            let depth_m: Vec<f32> = bytes
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
-            DepthImage::from_f32_m(width, height, depth_m)?
-        }
-        None => return Err(invalid("frame.depth has neither u16_le nor f32_le_m")),
-    };
+    let depth = depth_from_pb(frame, width, height)?;
     let mask = match &frame.mask {
         Some(mask) => Some(Mask::new(
             width,
@@ -213,6 +181,43 @@ pub fn frame_from_pb(frame: &pb::Frame) -> Result<(Frame, BTreeMap<String, Point
     };
     frame.validate()?;
     Ok((frame, keypoints_3d))
+}
+
+/// The frame's depth buffer in either wire encoding.
+fn depth_from_pb(frame: &pb::Frame, width: u32, height: u32) -> Result<DepthImage, ServiceError> {
+    let depth = frame
+        .depth
+        .as_ref()
+        .ok_or_else(|| invalid("frame.depth is missing"))?;
+    Ok(match &depth.encoding {
+        Some(pb::depth_image::Encoding::U16Le(bytes)) => {
+            if bytes.len() % 2 != 0 {
+                return Err(invalid(format!(
+                    "depth u16_le has {} bytes, not a whole number of u16 values",
+                    bytes.len()
+                )));
+            }
+            let raw: Vec<u16> = bytes
+                .chunks_exact(2)
+                .map(|c| u16::from_le_bytes([c[0], c[1]]))
+                .collect();
+            DepthImage::from_u16(width, height, &raw, depth.depth_scale)?
+        }
+        Some(pb::depth_image::Encoding::F32LeM(bytes)) => {
+            if bytes.len() % 4 != 0 {
+                return Err(invalid(format!(
+                    "depth f32_le_m has {} bytes, not a whole number of f32 values",
+                    bytes.len()
+                )));
+            }
+            let depth_m: Vec<f32> = bytes
+                .chunks_exact(4)
+                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
+                .collect();
+            DepthImage::from_f32_m(width, height, depth_m)?
+        }
+        None => return Err(invalid("frame.depth has neither u16_le nor f32_le_m")),
+    })
 }
 
 fn check_keypoint_name(name: &str) -> Result<(), ServiceError> {

@@ -38,7 +38,15 @@ pub fn render(app: &App, show_plans: bool) -> String {
         app.uptime().as_secs_f64(),
         if app.is_ready() { "ready" } else { "not ready" },
     );
+    sessions_section(app, &mut html);
+    models_section(app, &mut html);
+    outcomes_section(app, &mut html);
+    plans_section(app, show_plans, &mut html);
+    html.push_str("</body></html>");
+    html
+}
 
+fn sessions_section(app: &App, html: &mut String) {
     let sessions = app.sessions.snapshot();
     let _ = write!(html, "<h2>Sessions ({})</h2>", sessions.len());
     if sessions.is_empty() {
@@ -68,7 +76,9 @@ pub fn render(app: &App, show_plans: bool) -> String {
         }
         html.push_str("</table>");
     }
+}
 
+fn models_section(app: &App, html: &mut String) {
     html.push_str("<h2>Models</h2>");
     match app.list_models() {
         Ok(models) => {
@@ -90,7 +100,9 @@ pub fn render(app: &App, show_plans: bool) -> String {
             let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
         }
     }
+}
 
+fn outcomes_section(app: &App, html: &mut String) {
     html.push_str("<h2>Success rates (reported outcomes)</h2>");
     let outcomes = app.outcome_counts();
     if outcomes.is_empty() {
@@ -114,7 +126,9 @@ pub fn render(app: &App, show_plans: bool) -> String {
         }
         html.push_str("</table>");
     }
+}
 
+fn plans_section(app: &App, show_plans: bool, html: &mut String) {
     let plans = app.recent_plans();
     let _ = write!(html, "<h2>Recent plans ({})</h2>", plans.len());
     if !show_plans {
@@ -148,8 +162,6 @@ pub fn render(app: &App, show_plans: bool) -> String {
         }
         html.push_str("</div>");
     }
-    html.push_str("</body></html>");
-    html
 }
 
 #[cfg(test)]

@@ -243,8 +243,8 @@ impl From<TaskModelError> for ServiceError {
             | E::ExemplarExists(_)
             | E::LastExemplar { .. }
             | E::EmptySurface => ServiceError::FailedPrecondition(message),
-            // The store's model files disagree with their paths, or sim failed: ours.
-            E::Mismatch { .. } | E::Sim(_) => ServiceError::Internal(message),
+            // The store's model files disagree with their paths: ours.
+            E::Mismatch { .. } => ServiceError::Internal(message),
         }
     }
 }

@@ -112,7 +112,9 @@ impl GrpcService {
 /// message, so INVALID_ARGUMENT.
 pub fn decode_status(status: Status) -> Status {
     if status.code() == tonic::Code::Internal
-        && status.message().starts_with("failed to decode Protobuf message")
+        && status
+            .message()
+            .starts_with("failed to decode Protobuf message")
     {
         Status::invalid_argument(status.message().to_string())
     } else {

@@ -15,11 +15,11 @@ use super::grpc::GrpcService;
 use super::proto::v1::grasp_planner_server::GraspPlannerServer;
 use super::proto::FILE_DESCRIPTOR_SET;
 use super::{config::ServiceConfig, errors::ServiceError, http};
+use axum::http as hyper_http;
 use std::future::Future;
 use std::sync::Arc;
 use std::time::Duration;
 use tokio::net::TcpListener;
-use axum::http as hyper_http;
 use tokio::sync::watch;
 
 /// Serves gRPC on `grpc_listener` and HTTP on `http_listener` until `shutdown` resolves.
@@ -51,23 +51,7 @@ pub async fn run_app(
     // One shutdown signal fanned out to both servers and the sweeper.
     let (stop_tx, stop_rx) = watch::channel(false);
     let (health_reporter, health_service) = tonic_health::server::health_reporter();
-    let drain = Duration::from_secs_f64(app.config.drain_deadline_s);
-    {
-        let app = app.clone();
-        let health = health_reporter.clone();
-        tokio::spawn(async move {
-            shutdown.await;
-            app.start_draining();
-            health
-                .set_not_serving::<GraspPlannerServer<GrpcService>>()
-                .await;
-            health.set_service_status("", tonic_health::ServingStatus::NotServing).await;
-            tracing::info!(drain_deadline_s = drain.as_secs_f64(), "draining");
-            let _ = stop_tx.send(true);
-            tokio::time::sleep(drain).await;
-            app.end_drain();
-        });
-    }
+    spawn_drain(app.clone(), health_reporter.clone(), shutdown, stop_tx);
     let stopped = |mut rx: watch::Receiver<bool>| async move {
         let _ = rx.wait_for(|stop| *stop).await;
     };
@@ -86,15 +70,7 @@ pub async fn run_app(
         .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
         .build_v1alpha()
         .map_err(|e| ServiceError::Internal(format!("reflection v1alpha: {e}")))?;
-    if app.is_ready() {
-        health_reporter
-            .set_serving::<GraspPlannerServer<GrpcService>>()
-            .await;
-    } else {
-        health_reporter
-            .set_not_serving::<GraspPlannerServer<GrpcService>>()
-            .await;
-    }
+    set_health(&health_reporter, app.is_ready()).await;
 
     let grpc = tonic::transport::Server::builder()
         .layer(tower::util::MapResponseLayer::new(
@@ -111,20 +87,7 @@ pub async fn run_app(
     let http = axum::serve(http_listener, http::router(app.clone()))
         .with_graceful_shutdown(stopped(stop_rx.clone()));
 
-    let sweeper = {
-        let app = app.clone();
-        let interval = Duration::from_secs_f64(app.config.sessions.sweep_interval_s);
-        let mut stop = stop_rx.clone();
-        tokio::spawn(async move {
-            let mut ticker = tokio::time::interval(interval);
-            loop {
-                tokio::select! {
-                    _ = ticker.tick() => app.sweep(),
-                    _ = stop.wait_for(|s| *s) => break,
-                }
-            }
-        })
-    };
+    let sweeper = spawn_sweeper(app.clone(), stop_rx.clone());
 
     tracing::info!(%grpc_addr, %http_addr, ready = app.is_ready(), "keygrasp serving");
     let servers = async { tokio::join!(grpc, http) };
@@ -151,6 +114,55 @@ pub async fn run_app(
         None => tracing::warn!("drain deadline passed with connections still open; stopped"),
     }
     Ok(())
+}
+
+async fn set_health(reporter: &tonic_health::server::HealthReporter, serving: bool) {
+    if serving {
+        reporter
+            .set_serving::<GraspPlannerServer<GrpcService>>()
+            .await;
+    } else {
+        reporter
+            .set_not_serving::<GraspPlannerServer<GrpcService>>()
+            .await;
+        reporter
+            .set_service_status("", tonic_health::ServingStatus::NotServing)
+            .await;
+    }
+}
+
+/// On `shutdown`: readiness off at once, servers told to stop, and the drain deadline
+/// started; when it passes, open streams and plans are ended (see `App::end_drain`).
+fn spawn_drain(
+    app: Arc<App>,
+    health: tonic_health::server::HealthReporter,
+    shutdown: impl Future<Output = ()> + Send + 'static,
+    stop_tx: watch::Sender<bool>,
+) {
+    let drain = Duration::from_secs_f64(app.config.drain_deadline_s);
+    tokio::spawn(async move {
+        shutdown.await;
+        app.start_draining();
+        set_health(&health, false).await;
+        tracing::info!(drain_deadline_s = drain.as_secs_f64(), "draining");
+        let _ = stop_tx.send(true);
+        tokio::time::sleep(drain).await;
+        app.end_drain();
+    });
+}
+
+/// Closes idle sessions every `sweep_interval_s` until the stop signal.
+fn spawn_sweeper(app: Arc<App>, mut stop: watch::Receiver<bool>) -> tokio::task::JoinHandle<()> {
+    let interval = Duration::from_secs_f64(app.config.sessions.sweep_interval_s);
+    tokio::spawn(async move {
+        let mut ticker = tokio::time::interval(interval);
+        loop {
+            tokio::select! {
+                _ = ticker.tick() => app.sweep(),
+                _ = stop.wait_for(|s| *s) => break,
+            }
+        }
+    })
 }
 
 /// tonic answers a request it cannot decode with INTERNAL before any handler runs; a

@@ -97,7 +97,9 @@ impl<S> SessionTable<S> {
         let mut entries = lock(&self.entries);
         let now = Instant::now();
         match entries.get_mut(id) {
-            Some(entry) if entry.in_use() || now.duration_since(entry.last_used) <= self.idle_ttl => {
+            Some(entry)
+                if entry.in_use() || now.duration_since(entry.last_used) <= self.idle_ttl =>
+            {
                 entry.last_used = now;
                 Ok(entry.state.clone())
             }

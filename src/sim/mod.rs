@@ -102,14 +102,7 @@ pub enum SimError {
     Camera(#[from] crate::camera::CameraError),
 }
 
-/// A named part of an object and the density of its material.
-#[derive(Debug, Clone, PartialEq)]
-pub struct Part {
-    /// Part label, e.g. `handle`.
-    pub name: String,
-    /// Density of the part's material, kg/m³.
-    pub density_kg_m3: f64,
-}
+pub use crate::geometry::Part;
 
 /// Mass and centre of mass of a solid object.
 #[derive(Debug, Clone, Copy, PartialEq)]

@@ -25,7 +25,7 @@ pub use model_store::{class_path, ModelStore, CLASSES_DIR};
 use std::path::PathBuf;
 
 /// Longest name accepted by [`validate_name`].
-pub const MAX_NAME_LEN: usize = 64;
+pub const MAX_NAME_LEN: usize = crate::names::MAX_NAME_LEN;
 
 /// Why a store operation failed. Every variant that concerns a file names it.
 #[derive(Debug, thiserror::Error)]
@@ -110,28 +110,13 @@ pub enum StoreError {
 /// names, uppercase (case-insensitive file systems would merge `Cup` and `cup`) and
 /// anything starting with a dot.
 pub fn validate_name(name: &str) -> Result<(), StoreError> {
-    let bad = |why: String| StoreError::BadName {
-        name: name.to_string(),
-        why,
-    };
-    if name.is_empty() {
-        return Err(bad("name is empty".into()));
+    match crate::names::name_problem(name) {
+        None => Ok(()),
+        Some(why) => Err(StoreError::BadName {
+            name: name.to_string(),
+            why,
+        }),
     }
-    if name.len() > MAX_NAME_LEN {
-        return Err(bad(format!(
-            "name is {} bytes long, the limit is {MAX_NAME_LEN}",
-            name.len()
-        )));
-    }
-    if let Some(c) = name
-        .chars()
-        .find(|c| !(c.is_ascii_lowercase() || c.is_ascii_digit() || *c == '_' || *c == '-'))
-    {
-        return Err(bad(format!(
-            "character {c:?} is not allowed (only a-z, 0-9, '_' and '-')"
-        )));
-    }
-    Ok(())
 }
 
 #[cfg(test)]

@@ -12,12 +12,11 @@
 //! - [`train`]: fitting a model from exemplars (Dirichlet-process by default, EM selectable).
 //! - [`registry`]: every model of a model store, borrowing between classes (H2), and the
 //!   add/delete/retrain core the HTTP service wraps.
-//! - [`defaults`]: the shipped exemplars, generated from sim's training instances.
+//! - shipped exemplars: generated from sim's training instances by `tools::defaults`, a tool.
 //! - [`gmm`]: the mixtures themselves (kg/gmm).
 
 pub mod gmm;
 
-pub mod defaults;
 pub mod encoding;
 pub mod exemplar;
 pub mod model;
@@ -155,9 +154,6 @@ pub enum TaskModelError {
         /// The fit's error.
         source: GmmError,
     },
-    /// Building a procedural training object failed.
-    #[error("simulation: {0}")]
-    Sim(#[from] crate::sim::SimError),
     /// Reading or writing the model store failed.
     #[error("model store: {0}")]
     Store(#[from] StoreError),

@@ -85,6 +85,21 @@ impl TestServer {
         format!("http://{}{}", self.http_addr, path)
     }
 
+    /// Sends the shutdown signal (as SIGTERM would) without waiting.
+    pub fn signal_stop(&mut self) {
+        if let Some(stop) = self.stop.take() {
+            let _ = stop.send(());
+        }
+    }
+
+    /// Waits for the server to return after [`TestServer::signal_stop`].
+    pub async fn wait(mut self) -> Result<(), keygrasp::service::ServiceError> {
+        match self.task.take() {
+            Some(task) => task.await.expect("server task"),
+            None => Ok(()),
+        }
+    }
+
     /// Stops gracefully and waits for the server to return.
     pub async fn stop(mut self) {
         if let Some(stop) = self.stop.take() {

@@ -8,13 +8,14 @@
 //! keep-clear part and above the table contact band (an expert does not mark the face the
 //! object stands on: no finger reaches it). The keypoints are the instance's ground truth.
 
-use super::exemplar::Exemplar;
-use super::registry::{exemplar_dir, model_path};
-use super::train::{train_with, TrainConfig};
-use super::{TaskModel, TaskModelError};
+use super::ToolError;
 use crate::geometry::Point3;
 use crate::sim::{make_instance, task_region, SimObject, CLASSES, TRAINING_INSTANCE};
 use crate::store::ModelStore;
+use crate::task_model::exemplar::Exemplar;
+use crate::task_model::registry::{exemplar_dir, model_path};
+use crate::task_model::train::{train_with, TrainConfig};
+use crate::task_model::{TaskModel, TaskModelError};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
@@ -120,7 +121,7 @@ pub fn make_defaults(
     store: &ModelStore,
     expert: &ExpertConfig,
     train: &TrainConfig,
-) -> Result<Vec<TaskModel>, TaskModelError> {
+) -> Result<Vec<TaskModel>, ToolError> {
     let classes = store.classes()?;
     let mut written = Vec::new();
     for class_name in CLASSES {
