@@ -194,7 +194,7 @@ async fn coincident_keypoints_are_invalid_arguments() {
         .iter()
         .map(|name| pb::Keypoint3d {
             name: name.to_string(),
-            position: Some(same.clone()),
+            position: Some(same),
         })
         .collect();
     stream(&mut client, &id, &frames).await.unwrap();
