@@ -162,8 +162,10 @@ async fn full_flow_upload_and_restart() {
         .await
         .unwrap();
     assert_eq!(fetched.status().as_u16(), 200);
+    // Plan artefacts need the admin token under the default policy.
     let heatmap = http
         .get(server.url(&format!("/plans/{}/heatmap.png", second.plan_id)))
+        .bearer_auth(ADMIN_TOKEN)
         .send()
         .await
         .unwrap();
