@@ -29,8 +29,8 @@ pub use png::{decode_color_png, decode_depth_png, decode_mask_png};
 
 use crate::camera::{DepthImage, Frame, Mask};
 use crate::geometry::ply::{self, PlyError};
+use crate::geometry::Part;
 use crate::geometry::{pose_from_parts, Plane, Point3, PoseJson, TriMesh, Vector3};
-use crate::sim::Part;
 use json::{CaptureJson, FrameJson, GroundTruthJson, PartJson, TableJson};
 use paths::CaptureDir;
 use std::collections::BTreeMap;

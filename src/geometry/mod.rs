@@ -11,6 +11,7 @@
 mod mesh;
 pub mod neighbours;
 mod obb;
+mod part;
 pub mod ply;
 mod pose;
 pub mod stl;
@@ -19,6 +20,7 @@ pub mod variation;
 
 pub use mesh::{MeshError, TriMesh};
 pub use obb::OrientedBox;
+pub use part::Part;
 pub use pose::{pose_from_parts, pose_to_parts, PoseError, PoseJson};
 pub use surface::{PointOrigin, Surface, SurfaceError};
 

@@ -92,7 +92,7 @@ pub use mass::{
     hold_utilisation, p4_hold, volume_samples, DensitySource, MassEstimate, PadGrip, VolumeSample,
     UNIFORM_DENSITY_KG_M3,
 };
-pub use planner::{plan, plan_in_scene, ArmReach, DropReason};
+pub use planner::{plan, plan_in_scene, ArmReach};
 pub use sampling::sample_without_replacement;
 pub use scene::PlanningScene;
 pub use support::{table_walls, ClosingMesh};
@@ -140,6 +140,67 @@ pub enum GraspError {
     /// The task scores do not match the surface.
     #[error("task scores: {0}")]
     TaskScores(String),
+}
+
+/// Why a candidate was dropped, in the order of the checks: a candidate tried at several
+/// depths reports the furthest check any depth reached.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, PartialOrd, Ord)]
+pub enum DropReason {
+    /// The second finger made no contact.
+    NoContact,
+    /// The object is wider than the opening range along the closing axis.
+    TooWide,
+    /// The contacts are closer than the smallest opening.
+    TooNarrow,
+    /// The hand at the pre-closing opening goes below the table plane.
+    TableCollision,
+    /// A finger touches the reconstruction where nothing was observed: a wall of the
+    /// table-supported completion of the underside, farther than 6 mm (`WALL_BAND_M`) from
+    /// any seen surface.
+    UnobservedContact,
+    /// A contact is outside the friction cone (P1 = 0).
+    FrictionCone,
+    /// The pads cannot hold the estimated weight at these contacts (P4 = 0).
+    CannotHold,
+    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
+    ObjectCollision,
+    /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
+    Unreachable,
+}
+
+impl DropReason {
+    /// Every reason, in the order of the checks.
+    pub const ALL: [DropReason; 9] = [
+        DropReason::NoContact,
+        DropReason::TooWide,
+        DropReason::TooNarrow,
+        DropReason::TableCollision,
+        DropReason::UnobservedContact,
+        DropReason::FrictionCone,
+        DropReason::CannotHold,
+        DropReason::ObjectCollision,
+        DropReason::Unreachable,
+    ];
+
+    /// The reason whose [`DropReason::key`] is `key`.
+    pub fn from_key(key: &str) -> Option<DropReason> {
+        DropReason::ALL.into_iter().find(|r| r.key() == key)
+    }
+
+    /// The key used in [`PlanOutput::dropped`].
+    pub fn key(&self) -> &'static str {
+        match self {
+            DropReason::NoContact => "no_contact",
+            DropReason::TooWide => "too_wide",
+            DropReason::TooNarrow => "too_narrow",
+            DropReason::TableCollision => "table_collision",
+            DropReason::UnobservedContact => "unobserved_contact",
+            DropReason::ObjectCollision => "object_collision",
+            DropReason::FrictionCone => "friction_cone",
+            DropReason::CannotHold => "p4_cannot_hold",
+            DropReason::Unreachable => "unreachable",
+        }
+    }
 }
 
 /// A finger's contact with the object, world frame.

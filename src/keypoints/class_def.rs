@@ -7,7 +7,6 @@
 //! validated against the class's keypoints and links; `crate::completion` applies it.
 
 use super::KeypointError;
-use crate::store::validate_name;
 use serde::{Deserialize, Serialize};
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -138,14 +137,14 @@ pub struct Borrow {
 }
 
 fn check_name(what: &'static str, name: &str) -> Result<(), KeypointError> {
-    validate_name(name).map_err(|e| KeypointError::BadName {
-        what,
-        name: name.to_string(),
-        why: match e {
-            crate::store::StoreError::BadName { why, .. } => why,
-            other => other.to_string(),
-        },
-    })
+    match crate::names::name_problem(name) {
+        None => Ok(()),
+        Some(why) => Err(KeypointError::BadName {
+            what,
+            name: name.to_string(),
+            why,
+        }),
+    }
 }
 
 fn check_unique_names(

@@ -9,7 +9,7 @@
 //! corrects for the symmetries it uses.
 
 use super::{KeypointError, Keypoints3d, Triangulation};
-use crate::camera::Frame;
+use super::KeypointSource;
 
 /// How a keypoint's depth is read.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -34,8 +34,13 @@ impl Default for LiftConfig {
 }
 
 /// Median valid depth in the window around `(u, v)`, metres, or why there is none.
-fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64, String> {
-    let k = &frame.intrinsics;
+fn depth_under<V: KeypointSource>(
+    frame: &V,
+    u: f64,
+    v: f64,
+    config: &LiftConfig,
+) -> Result<f64, String> {
+    let k = frame.intrinsics();
     let (x, y) = (u.round(), v.round());
     if !(x >= 0.0 && y >= 0.0 && x < k.width as f64 && y < k.height as f64) {
         return Err(format!(
@@ -49,10 +54,7 @@ fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64
     for yy in (y - r).max(0)..=(y + r).min(k.height as i64 - 1) {
         for xx in (x - r).max(0)..=(x + r).min(k.width as i64 - 1) {
             let (xx, yy) = (xx as u32, yy as u32);
-            if frame.mask.as_ref().is_some_and(|m| !m.is_object(xx, yy)) {
-                continue;
-            }
-            if let Some(d) = frame.depth.get_m(xx, yy) {
+            if let Some(d) = frame.object_depth_m(xx, yy) {
                 depths.push(d as f64);
             }
         }
@@ -63,7 +65,7 @@ fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64
             depths.len(),
             2 * r + 1,
             2 * r + 1,
-            if frame.mask.is_some() {
+            if frame.has_mask() {
                 " on the mask"
             } else {
                 ""
@@ -80,8 +82,8 @@ fn depth_under(frame: &Frame, u: f64, v: f64, config: &LiftConfig) -> Result<f64
 /// frame's most confident detection of it. A keypoint with no detection is reported missing;
 /// a detection with no depth under it is an error, since the client sent a keypoint the
 /// sensor cannot place.
-pub fn lift_single_view(
-    frame: &Frame,
+pub fn lift_single_view<V: KeypointSource>(
+    frame: &V,
     names: &[String],
     given_3d: &Keypoints3d,
     config: &LiftConfig,
@@ -99,7 +101,7 @@ pub fn lift_single_view(
             continue;
         }
         let detection = frame
-            .keypoints_2d
+            .keypoints_2d()
             .iter()
             .filter(|k| {
                 k.name == *name && k.confidence >= config.min_confidence && k.confidence <= 1.0
@@ -120,11 +122,11 @@ pub fn lift_single_view(
             }
         })?;
         let in_camera = frame
-            .intrinsics
+            .intrinsics()
             .backproject(detection.u, detection.v, depth);
         result
             .keypoints
-            .insert(name.clone(), frame.world_from_camera * in_camera);
+            .insert(name.clone(), frame.world_from_camera() * in_camera);
         result.inlier_frames.insert(name.clone(), vec![0]);
     }
     result.missing.sort();

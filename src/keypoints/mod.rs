@@ -25,6 +25,7 @@ pub mod frame;
 mod lift;
 mod multiview;
 mod triangulate;
+mod view;
 
 pub use class_def::{
     validate_borrows, Borrow, ClassDef, CompletionPriors, Link, Symmetry, SymmetryKind,
@@ -36,6 +37,7 @@ pub use frame::{
 };
 pub use lift::{lift_single_view, LiftConfig};
 pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
+pub use view::{KeypointSource, KeypointView};
 
 use std::collections::BTreeMap;
 
@@ -47,7 +49,7 @@ pub type Keypoints3d = BTreeMap<String, Point3>;
 /// Why a class definition, keypoint set or frame computation was rejected.
 #[derive(Debug, thiserror::Error, Clone, PartialEq)]
 pub enum KeypointError {
-    /// A name (class, keypoint, task, part) breaks the file-name rule of `store::validate_name`.
+    /// A name (class, keypoint, task, part) breaks the file-name rule of `names::name_problem`.
     #[error("bad {what} name {name:?}: {why}")]
     BadName {
         /// Which kind of name.

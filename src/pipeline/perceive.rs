@@ -19,8 +19,8 @@ use crate::completion::{complete, Completion, CompletionConfig, CompletionError}
 use crate::fusion::{ExtractConfig, Extraction, FusionConfig, FusionError, PsdfGrid};
 use crate::geometry::{Plane, TriMesh};
 use crate::keypoints::{
-    lift_single_view, triangulate, ClassDef, KeypointError, Keypoints3d, LiftConfig, Triangulation,
-    TriangulationConfig,
+    lift_single_view, triangulate, ClassDef, KeypointError, KeypointSource, Keypoints3d,
+    LiftConfig, Triangulation, TriangulationConfig,
 };
 
 /// Why perception failed.
@@ -89,11 +89,11 @@ impl Perception {
 }
 
 /// Extracts the surface from a fused grid and triangulates `class`'s keypoints from the
-/// frames' 2-D detections (`given_3d` are used as they are), then completes the surface,
+/// views' 2-D detections (`given_3d` are used as they are), then completes the surface,
 /// with the default [`PerceiveOptions`].
-pub fn perceive(
+pub fn perceive<V: KeypointSource>(
     grid: &PsdfGrid,
-    frames_keypoints: &[Frame],
+    frames_keypoints: &[V],
     class: &ClassDef,
     given_3d: &Keypoints3d,
     extract: &ExtractConfig,
@@ -109,9 +109,9 @@ pub fn perceive(
 }
 
 /// [`perceive`] with explicit options.
-pub fn perceive_with(
+pub fn perceive_with<V: KeypointSource>(
     grid: &PsdfGrid,
-    frames_keypoints: &[Frame],
+    frames_keypoints: &[V],
     class: &ClassDef,
     given_3d: &Keypoints3d,
     extract: &ExtractConfig,

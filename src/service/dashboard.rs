@@ -26,8 +26,8 @@ table{border-collapse:collapse;margin-bottom:1.5em}td,th{border:1px solid #ccc;p
 th{background:#eee}h1{margin-bottom:0}.muted{color:#777}.plans{display:flex;flex-wrap:wrap;gap:1em}\
 .plan{background:#fff;border:1px solid #ccc;padding:.5em}.plan img{width:320px;display:block}";
 
-/// The page.
-pub fn render(app: &App) -> String {
+/// The page; the recent plans (with links to their artefacts) only when `show_plans`.
+pub fn render(app: &App, show_plans: bool) -> String {
     let mut html = String::new();
     let _ = write!(
         html,
@@ -38,7 +38,15 @@ pub fn render(app: &App) -> String {
         app.uptime().as_secs_f64(),
         if app.is_ready() { "ready" } else { "not ready" },
     );
+    sessions_section(app, &mut html);
+    models_section(app, &mut html);
+    outcomes_section(app, &mut html);
+    plans_section(app, show_plans, &mut html);
+    html.push_str("</body></html>");
+    html
+}
 
+fn sessions_section(app: &App, html: &mut String) {
     let sessions = app.sessions.snapshot();
     let _ = write!(html, "<h2>Sessions ({})</h2>", sessions.len());
     if sessions.is_empty() {
@@ -59,8 +67,8 @@ pub fn render(app: &App) -> String {
             let _ = write!(
                 html,
                 "<tr><td><code>{short_id}…</code></td><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{:.1}</td></tr>",
-                escape(&s.object_class),
-                s.frames_fused,
+                escape(&s.object.class().name),
+                s.object.frames_fused(),
                 s.plans.len(),
                 s.outcomes.len(),
                 idle.as_secs_f64()
@@ -68,7 +76,9 @@ pub fn render(app: &App) -> String {
         }
         html.push_str("</table>");
     }
+}
 
+fn models_section(app: &App, html: &mut String) {
     html.push_str("<h2>Models</h2>");
     match app.list_models() {
         Ok(models) => {
@@ -77,11 +87,11 @@ pub fn render(app: &App) -> String {
                 let _ = write!(
                     html,
                     "<tr><td>{}</td><td>{}</td><td>{}</td><td>{}</td><td>{}</td></tr>",
-                    escape(&m.object_class),
+                    escape(&m.class),
                     escape(&m.task),
                     escape(&m.model_id),
                     m.version,
-                    m.exemplar_count
+                    m.exemplar_ids.len()
                 );
             }
             html.push_str("</table>");
@@ -90,7 +100,9 @@ pub fn render(app: &App) -> String {
             let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
         }
     }
+}
 
+fn outcomes_section(app: &App, html: &mut String) {
     html.push_str("<h2>Success rates (reported outcomes)</h2>");
     let outcomes = app.outcome_counts();
     if outcomes.is_empty() {
@@ -115,10 +127,14 @@ pub fn render(app: &App) -> String {
         }
         html.push_str("</table>");
     }
+}
 
+fn plans_section(app: &App, show_plans: bool, html: &mut String) {
     let plans = app.recent_plans();
     let _ = write!(html, "<h2>Recent plans ({})</h2>", plans.len());
-    if plans.is_empty() {
+    if !show_plans {
+        html.push_str("<p class=\"muted\">The plan list is shown to admins only (see <code>plan_artefacts</code>).</p>");
+    } else if plans.is_empty() {
         html.push_str("<p class=\"muted\">No plan yet.</p>");
     } else {
         html.push_str("<div class=\"plans\">");
@@ -148,8 +164,6 @@ pub fn render(app: &App) -> String {
         }
         html.push_str("</div>");
     }
-    html.push_str("</body></html>");
-    html
 }
 
 #[cfg(test)]
