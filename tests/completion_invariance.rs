@@ -5,7 +5,7 @@
 //! the same places in the original scene.
 
 use keygrasp::completion::{complete, Completion, CompletionConfig};
-use keygrasp::fusion::{ExtractConfig, Extraction, FusionConfig};
+use keygrasp::fusion::{ExtractConfig, Extraction, FusionConfig, SpaceMap};
 use keygrasp::geometry::neighbours::PointIndex;
 use keygrasp::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, UnitQuaternion, Vector3};
 use keygrasp::keypoints::{ClassDef, Keypoints3d};
@@ -86,6 +86,9 @@ fn moved(
 ) -> Extraction {
     let s = &extraction.surface;
     Extraction {
+        // A voxel map does not move with the scene: the moved copy knows no free space, and
+        // completion is run without it on both sides (see `complete` below).
+        space: SpaceMap::unobserved(extraction.space.voxel_size_m() * scale),
         mesh: TriMesh {
             vertices: extraction.mesh.vertices.iter().map(map).collect(),
             triangles: extraction.mesh.triangles.clone(),

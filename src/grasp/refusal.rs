@@ -1,7 +1,7 @@
 //! Honest refusals (not in the paper): when a plan returns no grasp, which criterion refused
 //! and why, in words a robot operator can act on.
 
-use super::planner::DropReason;
+use super::DropReason;
 use super::{Grasp, PlannerConfig, Refusal, RefusalReason};
 use std::collections::BTreeMap;
 

@@ -8,8 +8,8 @@
 //! object (a cup's axis) comes out on the surface in front of it, which completion's axis fit
 //! corrects for the symmetries it uses.
 
-use super::{KeypointError, Keypoints3d, Triangulation};
 use super::KeypointSource;
+use super::{KeypointError, Keypoints3d, Triangulation};
 
 /// How a keypoint's depth is read.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -65,11 +65,7 @@ fn depth_under<V: KeypointSource>(
             depths.len(),
             2 * r + 1,
             2 * r + 1,
-            if frame.has_mask() {
-                " on the mask"
-            } else {
-                ""
-            },
+            if frame.has_mask() { " on the mask" } else { "" },
             config.min_valid
         ));
     }

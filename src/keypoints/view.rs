@@ -53,10 +53,17 @@ impl KeypointView {
 
 /// The object depth around every finite detection of `frame`.
 fn kept_depth(frame: &Frame) -> Vec<(u32, u32, f32)> {
-    let (w, h) = (frame.intrinsics.width as i64, frame.intrinsics.height as i64);
+    let (w, h) = (
+        frame.intrinsics.width as i64,
+        frame.intrinsics.height as i64,
+    );
     let r = KEPT_DEPTH_RADIUS_PX as i64;
     let mut kept = Vec::new();
-    for k in frame.keypoints_2d.iter().filter(|k| k.u.is_finite() && k.v.is_finite()) {
+    for k in frame
+        .keypoints_2d
+        .iter()
+        .filter(|k| k.u.is_finite() && k.v.is_finite())
+    {
         let (x, y) = (k.u.round(), k.v.round());
         if !(x >= 0.0 && y >= 0.0 && x < w as f64 && y < h as f64) {
             continue;
