@@ -9,6 +9,12 @@
 //! millions of blocks costs no more to refuse than one over the limit by one.
 
 use super::grid::{Block, BlockKey, KeyBuild, BLOCK_SIDE};
+use super::space::VoxelMask;
+
+/// Seen-free masks allowed for per new band block. The masks of neighbouring band blocks'
+/// sweeps overlap, so a frame marks about one per band block in front of a surface; thin
+/// parts seen edge-on mark more, which the after-fusion charge then counts.
+pub const FREE_MASKS_PER_NEW_BLOCK: usize = 4;
 use super::PsdfGrid;
 use crate::camera::Frame;
 use crate::geometry::Point3;
@@ -71,12 +77,16 @@ impl PsdfGrid {
     }
 
     /// Bytes that one more block adds to [`PsdfGrid::memory_bytes`], rounded up to cover
-    /// the growth of the block index (its capacity stays within three times the count).
+    /// the growth of the block index (its capacity stays within three times the count), plus
+    /// an allowance for the seen-free masks that integration marks in front of the band
+    /// ([`FREE_MASKS_PER_NEW_BLOCK`] of them). The masks are an estimate, not a bound: a
+    /// caller that must hold a limit charges [`PsdfGrid::memory_bytes`] after fusing as well.
     pub fn bytes_per_new_block(&self) -> usize {
         let block = std::mem::size_of::<Block>() + std::mem::size_of::<Box<Block>>();
         let key = std::mem::size_of::<BlockKey>();
         let bucket = key + std::mem::size_of::<usize>() + 1;
-        block + key + 3 * bucket
+        let free_bucket = key + std::mem::size_of::<VoxelMask>() + 1;
+        block + key + 3 * bucket + FREE_MASKS_PER_NEW_BLOCK * 3 * free_bucket
     }
 }
 
