@@ -60,7 +60,14 @@ fn reconstruct_command_reports_metrics_and_writes_the_cloud() {
             "PLY property {key}"
         );
     }
-    assert!(cloud["uncertainty"].iter().all(|&c| c > 0.0 && c < 0.02));
+    // c_i is the fused sigma (completed points: a prior of at most c_max). A point seen only
+    // at grazing incidence keeps eq. 9's large sigma, so only the bulk is bounded tightly.
+    let mut sigma = cloud["uncertainty"].clone();
+    assert!(sigma.iter().all(|c| c.is_finite() && *c > 0.0));
+    sigma.sort_by(f64::total_cmp);
+    let median = sigma[sigma.len() / 2];
+    assert!(median < 0.005, "median c_i {median} m");
+    assert_eq!(cloud["completed"].len(), sigma.len());
     assert!(cloud["variation"]
         .iter()
         .all(|&u| (0.0..=1.0 / 3.0 + 1e-9).contains(&u)));

@@ -8,8 +8,7 @@
 //! It stops as soon as the bound passes the caller's limit, so a frame that would allocate
 //! millions of blocks costs no more to refuse than one over the limit by one.
 
-use super::grid::{Block, BlockKey, KeyBuild, BLOCK_SIDE};
-use super::space::VoxelMask;
+use super::grid::{Block, BlockKey, KeyBuild, VoxelMask, BLOCK_SIDE};
 
 /// Seen-free masks allowed for per new band block. The masks of neighbouring band blocks'
 /// sweeps overlap, so a frame marks about one per band block in front of a surface; thin

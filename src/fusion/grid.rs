@@ -6,7 +6,6 @@
 //! world point `g · voxel_size_m`; block `b` holds voxels `8b … 8b + 7` on each axis.
 
 use super::pixels::measure;
-use super::space::{VoxelMask, MASK_WORDS};
 use super::{FusionConfig, FusionError};
 use crate::camera::{CameraError, Frame};
 use crate::geometry::{Point3, Vector3};
@@ -16,6 +15,12 @@ use std::collections::{HashMap, HashSet};
 /// Voxels along one edge of a block.
 pub const BLOCK_SIDE: i32 = 8;
 pub(crate) const BLOCK_VOXELS: usize = (BLOCK_SIDE * BLOCK_SIDE * BLOCK_SIDE) as usize;
+
+/// Words of a per-block voxel bit set.
+pub(crate) const MASK_WORDS: usize = BLOCK_VOXELS / 64;
+
+/// One bit per voxel of a block, voxel `local_index` at bit `i % 64` of word `i / 64`.
+pub(crate) type VoxelMask = [u64; MASK_WORDS];
 
 /// Integer coordinate of a block.
 pub(crate) type BlockKey = [i32; 3];

@@ -13,16 +13,10 @@
 //! Departure from the paper, which has no notion of unseen space: this is what lets the
 //! planner treat space it never saw as possibly solid instead of empty.
 
-use super::grid::{BlockKey, KeyBuild, PsdfGrid, BLOCK_SIDE, BLOCK_VOXELS};
+use super::grid::{BlockKey, KeyBuild, PsdfGrid, VoxelMask, BLOCK_SIDE};
 use crate::geometry::Point3;
 use std::collections::HashMap;
 use std::sync::Arc;
-
-/// Words of a per-block voxel bit set.
-pub(crate) const MASK_WORDS: usize = BLOCK_VOXELS / 64;
-
-/// One bit per voxel of a block, voxel `local_index` at bit `i % 64` of word `i / 64`.
-pub(crate) type VoxelMask = [u64; MASK_WORDS];
 
 /// What the cameras established about a point.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Hash)]

@@ -166,11 +166,14 @@ pub enum DropReason {
     ObjectCollision,
     /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
     Unreachable,
+    /// A task plan's grasp whose P3 is below `PlannerConfig::p3_floor`: it holds, but not
+    /// where the task needs it (offered apart as not task-suitable, never as a task grasp).
+    BelowP3Floor,
 }
 
 impl DropReason {
     /// Every reason, in the order of the checks.
-    pub const ALL: [DropReason; 9] = [
+    pub const ALL: [DropReason; 10] = [
         DropReason::NoContact,
         DropReason::TooWide,
         DropReason::TooNarrow,
@@ -180,6 +183,7 @@ impl DropReason {
         DropReason::CannotHold,
         DropReason::ObjectCollision,
         DropReason::Unreachable,
+        DropReason::BelowP3Floor,
     ];
 
     /// The reason whose [`DropReason::key`] is `key`.
@@ -199,6 +203,7 @@ impl DropReason {
             DropReason::FrictionCone => "friction_cone",
             DropReason::CannotHold => "p4_cannot_hold",
             DropReason::Unreachable => "unreachable",
+            DropReason::BelowP3Floor => "p3_below_floor",
         }
     }
 }

@@ -471,7 +471,10 @@ pub fn plan_in_scene(
         (valid, Vec::new())
     };
     if !below_floor.is_empty() {
-        dropped.insert("p3_below_floor".to_string(), below_floor.len());
+        dropped.insert(
+            DropReason::BelowP3Floor.key().to_string(),
+            below_floor.len(),
+        );
     }
     let t_opt = Instant::now();
     if let Some(best) = valid.first().cloned() {

@@ -2,7 +2,7 @@
 //! the best grasp drawn as the gripper (task's `viz::heatmap`, planner's `viz::grasp`), and
 //! the scored surface as a PLY. Rendering failures never fail a plan: the caller logs them.
 
-use crate::geometry::ply::{write_points, PointProperty};
+use crate::geometry::ply::{origin_flags, write_points_to, ByteProperty, PointProperty};
 use crate::grasp::Gripper;
 use crate::keypoints::ClassDef;
 use crate::pipeline::perceive::Perception;
@@ -57,12 +57,6 @@ pub fn render(
     }
     let png = view.png_bytes().map_err(|e| e.to_string())?;
 
-    // write_points writes a file; a unique temporary one is read back and removed.
-    let path = std::env::temp_dir().join(format!(
-        "keygrasp-plan-{}-{:016x}.ply",
-        std::process::id(),
-        rand::random::<u64>()
-    ));
     let colours: Vec<[u8; 3]> = scores.iter().map(|&s| score_colour(s)).collect();
     let properties = [
         PointProperty {
@@ -74,15 +68,20 @@ pub fn render(
             values: &surface.uncertainty_m,
         },
     ];
-    let written = write_points(
-        &path,
+    let flags = origin_flags(&surface.origin);
+    let mut ply = Vec::new();
+    write_points_to(
+        &mut ply,
+        std::path::Path::new("surface.ply"),
         &surface.points,
         Some(&surface.normals),
         Some(&colours),
         &properties,
+        &[ByteProperty {
+            name: "completed",
+            values: &flags,
+        }],
     )
-    .map_err(|e| e.to_string())
-    .and_then(|()| std::fs::read(&path).map_err(|e| e.to_string()));
-    let _ = std::fs::remove_file(&path);
-    Ok((Some(png), Some(written?)))
+    .map_err(|e| e.to_string())?;
+    Ok((Some(png), Some(ply)))
 }
