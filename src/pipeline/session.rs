@@ -253,10 +253,13 @@ impl ObjectSession {
             None => {
                 let started = Instant::now();
                 let perception = &cached.perception;
-                // The fingers close on what was seen and on what completion predicts.
+                // The fingers close on the observed mesh (and the table walls the scene adds),
+                // not on the completed one: a predicted surface a few millimetres off (a
+                // spoon's mirror plane) stands in the fingers' way and costs every grasp on
+                // it. Completed points are still scored and weighed (P2, P4).
                 let mut scene = PlanningScene::new(
                     &perception.extraction.surface,
-                    &perception.mesh_with_completion(),
+                    &perception.extraction.mesh,
                     &table,
                 )?;
                 scene.set_class_densities(&class, &perception.keypoints.keypoints);
