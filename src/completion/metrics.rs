@@ -6,12 +6,12 @@
 //!   samples none saw, and all of them.
 //!
 //! "Seen" is the test of `fusion::metrics` (faces the camera, lands on an object pixel whose
-//! depth agrees within `SEEN_TOLERANCE_M`), repeated here because fusion keeps it private.
+//! depth agrees within `SEEN_TOLERANCE_M`).
 
 use crate::camera::Frame;
-use crate::fusion::metrics::SEEN_TOLERANCE_M;
+use crate::fusion::metrics::seen_by;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Point3, TriMesh, Vector3};
+use crate::geometry::{Point3, TriMesh};
 use parry3d_f64::query::PointQuery;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -95,33 +95,4 @@ pub fn split_metrics(
         seen_samples: seen.len(),
         unseen_samples: unseen.len(),
     }
-}
-
-fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
-    let to_camera = frame.world_from_camera.translation.vector - p.coords;
-    if normal.dot(&to_camera) <= 0.0 {
-        return false;
-    }
-    let in_camera = frame.world_from_camera.inverse_transform_point(p);
-    let Some((u, v)) = frame.intrinsics.project(&in_camera) else {
-        return false;
-    };
-    let k = &frame.intrinsics;
-    let (x, y) = (u.round(), v.round());
-    if !(x >= 0.0 && y >= 0.0 && x < k.width as f64 && y < k.height as f64) {
-        return false;
-    }
-    let (x, y) = (x as u32, y as u32);
-    if frame.depth.width != k.width || frame.depth.height != k.height {
-        return false;
-    }
-    if let Some(mask) = &frame.mask {
-        if mask.width != k.width || mask.height != k.height || !mask.is_object(x, y) {
-            return false;
-        }
-    }
-    frame
-        .depth
-        .get_m(x, y)
-        .is_some_and(|d| (d as f64 - in_camera.z).abs() <= SEEN_TOLERANCE_M)
 }

@@ -120,7 +120,9 @@ pub fn extraction_metrics(
     surface_metrics(&points, truth, frames)
 }
 
-fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
+/// True when a true surface sample `p` with outward `normal` was seen by `frame`: it faces the
+/// camera and lands on an object pixel whose depth agrees within [`SEEN_TOLERANCE_M`].
+pub fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
     // The back of a surface is never seen, even where its depth matches the front (the
     // underside of an object next to its visible bottom edge).
     let to_camera = frame.world_from_camera.translation.vector - p.coords;
