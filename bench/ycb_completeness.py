@@ -94,6 +94,8 @@ def main():
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--voxel-mm", type=float, default=2.0)
     parser.add_argument("--truncation-mm", type=float, default=6.0)
+    parser.add_argument("--spacing-mm", type=float, default=1.0,
+                        help="spacing of keygrasp's surface points (Open3D writes one per voxel)")
     parser.add_argument("--profile", choices=["release", "dev"], default="release")
     parser.add_argument("--binary", type=Path)
     parser.add_argument("--objects", default=",".join(OBJECTS))
@@ -116,7 +118,8 @@ def main():
                 ply = capture / "reconstruction.ply"
                 report = json.loads(run([binary, "reconstruct", "--capture", capture,
                                          "--voxel-mm", args.voxel_mm, "--truncation-mm",
-                                         args.truncation_mm, "--ply", ply, "--json"]))
+                                         args.truncation_mm, "--spacing-mm", args.spacing_mm,
+                                         "--ply", ply, "--json"]))
                 kg = o3d.io.read_point_cloud(str(ply))
                 kg_points = np.asarray(kg.points)
                 o3d_points_ = open3d_points(capture, args.voxel_mm / 1000,
@@ -133,24 +136,30 @@ def main():
                     "o3d_accuracy": mean_nearest_mm(o3d_points_, dense),
                     "kg_points": len(kg_points), "o3d_points": len(o3d_points_),
                     "kg_completed_points": report.get("completed_points"),
+                    "kg_accuracy_observed": report.get("accuracy_observed_mm", float("nan")),
+                    "kg_accuracy_completed": report.get("accuracy_completed_mm", float("nan")),
                 }
                 rows.append(row)
                 print(f"{obj} yaw {yaw:5.1f}: keygrasp {row['kg_completeness']:.2f} / "
                       f"{row['kg_accuracy']:.2f} mm, Open3D {row['o3d_completeness']:.2f} / "
                       f"{row['o3d_accuracy']:.2f} mm", file=sys.stderr)
     load = os.getloadavg()
-    print(f"\nvoxel {args.voxel_mm} mm, truncation {args.truncation_mm} mm, {args.yaws} yaws per "
+    print(f"\nvoxel {args.voxel_mm} mm, truncation {args.truncation_mm} mm, keygrasp points every "
+          f"{args.spacing_mm} mm, {args.yaws} yaws per "
           f"object (seed {args.seed}), four 1280x720 noisy masked views; Open3D {o3d.__version__}; "
           f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores\n")
     print("| object | completeness keygrasp (mm) | completeness Open3D (mm) | accuracy keygrasp (mm) "
-          "| accuracy Open3D (mm) | points keygrasp / Open3D |")
-    print("|---|---|---|---|---|---|")
+          "| accuracy Open3D (mm) | keygrasp accuracy observed / completed (mm) "
+          "| points keygrasp (completed) / Open3D |")
+    print("|---|---|---|---|---|---|---|")
     for obj in args.objects.split(","):
         mine = [r for r in rows if r["object"] == obj]
         mean = lambda key: sum(r[key] for r in mine) / len(mine)  # noqa: E731
         print(f"| {obj} | {mean('kg_completeness'):.2f} | {mean('o3d_completeness'):.2f} | "
               f"{mean('kg_accuracy'):.2f} | {mean('o3d_accuracy'):.2f} | "
-              f"{mean('kg_points'):.0f} / {mean('o3d_points'):.0f} |")
+              f"{mean('kg_accuracy_observed'):.2f} / {mean('kg_accuracy_completed'):.2f} | "
+              f"{mean('kg_points'):.0f} ({mean('kg_completed_points'):.0f}) / "
+              f"{mean('o3d_points'):.0f} |")
 
 
 if __name__ == "__main__":

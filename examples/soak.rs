@@ -12,10 +12,13 @@
 //! arenas and caches grow to their working size). A flat memory has a slope within noise
 //! (a few MB/h); the last line says FLAT or GROWING against `--max-slope-mb-h` (default 20).
 
-use keygrasp::service::convert::frame_to_pb;
-use keygrasp::service::proto::v1 as pb;
+#[path = "load_common/mod.rs"]
+#[allow(dead_code)] // the soak counts sessions; the per-RPC breakdown is loadgen's
+mod load_common;
+
 use keygrasp::service::proto::v1::grasp_planner_client::GraspPlannerClient;
-use keygrasp::service::{App, ServiceConfig};
+use keygrasp::service::ServiceConfig;
+use load_common::{one_session, percentile_ms, proc_status_mb};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -57,18 +60,6 @@ fn parse_args() -> anyhow::Result<Options> {
     Ok(o)
 }
 
-/// Resident set of this process, MB.
-fn vm_rss_mb() -> f64 {
-    std::fs::read_to_string("/proc/self/status")
-        .ok()
-        .and_then(|s| {
-            s.lines()
-                .find_map(|l| l.strip_prefix("VmRSS:"))
-                .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-        })
-        .map_or(f64::NAN, |kb| kb / 1024.0)
-}
-
 /// Least-squares slope of (t hours, y) samples.
 fn slope(samples: &[(f64, f64)]) -> f64 {
     let n = samples.len() as f64;
@@ -82,62 +73,6 @@ fn slope(samples: &[(f64, f64)]) -> f64 {
         (a + (t - mt) * (y - my), b + (t - mt) * (t - mt))
     });
     num / den
-}
-
-fn percentile_ms(sorted: &[Duration], q: f64) -> f64 {
-    if sorted.is_empty() {
-        return f64::NAN;
-    }
-    let rank = ((sorted.len() as f64 - 1.0) * q).round() as usize;
-    sorted[rank.min(sorted.len() - 1)].as_secs_f64() * 1000.0
-}
-
-async fn one_session(
-    client: &mut GraspPlannerClient<tonic::transport::Channel>,
-    frames: &[pb::Frame],
-) -> anyhow::Result<()> {
-    let id = client
-        .open_session(pb::OpenSessionRequest {
-            object_class: "cup".into(),
-            ..Default::default()
-        })
-        .await?
-        .into_inner()
-        .session_id;
-    let stream: Vec<_> = frames
-        .iter()
-        .map(|f| pb::StreamFramesRequest {
-            session_id: id.clone(),
-            frame: Some(f.clone()),
-        })
-        .collect();
-    client.stream_frames(tokio_stream::iter(stream)).await?;
-    let plan = client
-        .plan_grasp(pb::PlanGraspRequest {
-            session_id: id.clone(),
-            task: "handover".into(),
-            max_grasps: 3,
-            ..Default::default()
-        })
-        .await?
-        .into_inner();
-    if !plan.grasps.is_empty() {
-        client
-            .report_outcome(pb::ReportOutcomeRequest {
-                session_id: id.clone(),
-                plan_id: plan.plan_id,
-                grasp_rank: 1,
-                held: true,
-                task_met: true,
-                note: "examples/soak.rs".into(),
-                synthetic: true,
-            })
-            .await?;
-    }
-    client
-        .close_session(pb::CloseSessionRequest { session_id: id })
-        .await?;
-    Ok(())
 }
 
 #[derive(Default)]
@@ -156,39 +91,10 @@ fn main() -> anyhow::Result<()> {
 }
 
 async fn run(o: Options) -> anyhow::Result<()> {
-    let config = ServiceConfig {
-        models_dir: concat!(env!("CARGO_MANIFEST_DIR"), "/models").into(),
-        ..ServiceConfig::default()
-    };
-    let grpc = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let http = tokio::net::TcpListener::bind("127.0.0.1:0").await?;
-    let url = format!("http://{}", grpc.local_addr()?);
-    let app = App::new(config)?;
-    app.models()?;
-    let (stop_tx, stop_rx) = tokio::sync::oneshot::channel::<()>();
-    let server = tokio::spawn(keygrasp::service::run_app(grpc, http, app, async {
-        let _ = stop_rx.await;
-    }));
-    let spec = keygrasp::sim::SceneSpec {
-        class: "cup".into(),
-        instance: 1,
-        seed: 11,
-        yaw_rad: 0.4,
-        scale: 1.0,
-    };
-    let render = keygrasp::sim::RenderConfig {
-        intrinsics: keygrasp::camera::Intrinsics::d415_at_width(o.width),
-        ..keygrasp::sim::RenderConfig::default()
-    };
-    let scene = keygrasp::sim::render_scene(&spec, &render)?;
-    let frames: Arc<Vec<pb::Frame>> = Arc::new(
-        scene
-            .capture
-            .frames
-            .iter()
-            .map(|f| frame_to_pb(f, &Default::default(), true))
-            .collect(),
-    );
+    let server = load_common::start_server(ServiceConfig::default()).await?;
+    let url = server.url.clone();
+    let (frames, (width, height)) = load_common::rendered_frames("cup", o.width)?;
+    let frames = Arc::new(frames);
 
     let duration = Duration::from_secs_f64(o.minutes * 60.0);
     let period = Duration::from_secs_f64(1.0 / o.rate_per_client);
@@ -198,8 +104,8 @@ async fn run(o: Options) -> anyhow::Result<()> {
         o.rate_per_client,
         o.minutes,
         frames.len(),
-        render.intrinsics.width,
-        render.intrinsics.height
+        width,
+        height
     );
     let tally = Arc::new(Mutex::new(Tally::default()));
     let start = Instant::now();
@@ -215,10 +121,10 @@ async fn run(o: Options) -> anyhow::Result<()> {
             while start.elapsed() < duration {
                 ticker.tick().await;
                 let t = Instant::now();
-                let result = one_session(&mut client, &frames).await;
+                let result = one_session(&mut client, "cup", "handover", &frames, true).await;
                 let mut tally = tally.lock().unwrap_or_else(|p| p.into_inner());
                 match result {
-                    Ok(()) => tally.latencies.push(t.elapsed()),
+                    Ok(_) => tally.latencies.push(t.elapsed()),
                     Err(e) => {
                         tally.errors += 1;
                         tally.first_error.get_or_insert_with(|| e.to_string());
@@ -233,7 +139,10 @@ async fn run(o: Options) -> anyhow::Result<()> {
     let mut last_report = Instant::now();
     while start.elapsed() < duration {
         sampler.tick().await;
-        rss.push((start.elapsed().as_secs_f64() / 3600.0, vm_rss_mb()));
+        rss.push((
+            start.elapsed().as_secs_f64() / 3600.0,
+            proc_status_mb("VmRSS"),
+        ));
         if last_report.elapsed() >= Duration::from_secs(60) {
             last_report = Instant::now();
             let t = tally.lock().unwrap_or_else(|p| p.into_inner());
@@ -249,9 +158,12 @@ async fn run(o: Options) -> anyhow::Result<()> {
     for w in workers {
         w.await??;
     }
-    rss.push((start.elapsed().as_secs_f64() / 3600.0, vm_rss_mb()));
-    let _ = stop_tx.send(());
-    server.await??;
+    rss.push((
+        start.elapsed().as_secs_f64() / 3600.0,
+        proc_status_mb("VmRSS"),
+    ));
+    let _ = server.stop.send(());
+    server.task.await??;
 
     let mut t = tally.lock().unwrap_or_else(|p| p.into_inner());
     t.latencies.sort();

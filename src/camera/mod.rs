@@ -1,13 +1,16 @@
 //! Cameras: pinhole intrinsics, depth images, masks, colour, one observed frame, and the
-//! RealSense noise model of sec. IV-A (eq. 7–9, in [`noise`]).
+//! RealSense noise model of sec. IV-A (eq. 7–9, in [`noise`]), and what a view saw beside
+//! its object ([`silhouette`]).
 //!
 //! The camera frame is the optical frame: x right, y down, z forward along the optical
 //! axis. Depth is the z coordinate (not the ray length). Pixel centres sit at integer
 //! coordinates, so pixel (0, 0) covers [-0.5, 0.5]².
 
 pub mod noise;
+pub mod silhouette;
 
 pub use noise::NoiseModel;
+pub use silhouette::Silhouette;
 
 use crate::geometry::{Isometry3, Point3};
 

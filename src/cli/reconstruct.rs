@@ -7,9 +7,10 @@
 //! split into observed and completed parts.
 
 use anyhow::Context;
+use keygrasp::camera::Silhouette;
 use keygrasp::capture::Capture;
 use keygrasp::completion::metrics::split_metrics;
-use keygrasp::completion::{complete, unknown_fraction, CompletionConfig};
+use keygrasp::completion::{complete, unknown_fraction, CompletionConfig, SeenFree};
 use keygrasp::fusion::metrics::extraction_metrics;
 use keygrasp::fusion::{ExtractConfig, FusionConfig, PsdfGrid};
 use keygrasp::geometry::ply::{origin_flags, write_points_to, ByteProperty, PointProperty};
@@ -130,12 +131,21 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 &options,
             )?;
             let started = Instant::now();
+            let silhouettes: Vec<Silhouette> = capture
+                .frames
+                .iter()
+                .filter_map(Silhouette::of_frame)
+                .collect();
+            let silhouettes: Vec<&Silhouette> = silhouettes.iter().collect();
             let completion = complete(
                 &perception.extraction,
                 &perception.keypoints.keypoints,
                 class,
                 Some(&table),
-                Some(&perception.extraction.space),
+                Some(&SeenFree {
+                    space: &perception.extraction.space,
+                    silhouettes: &silhouettes,
+                }),
                 &CompletionConfig {
                     point_spacing_m: extract.point_spacing_m,
                     ..CompletionConfig::default()

@@ -40,7 +40,7 @@ mod space;
 mod support;
 
 pub use revolution::UPRIGHT_SNAP_RAD;
-pub use space::unknown_fraction;
+pub use space::{unknown_fraction, SeenFree};
 
 use crate::fusion::Extraction;
 use crate::geometry::{Plane, Point3, Surface, TriMesh, Vector3};

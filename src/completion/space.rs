@@ -1,13 +1,29 @@
-//! Known and unknown space, as the fused grid's [`SpaceMap`] tells it: what completion may
-//! not fill, and how much of the object's box no camera saw.
+//! Known and unknown space, as the fused grid's [`SpaceMap`] and the views' silhouettes tell
+//! it: what completion may not fill, and how much of the object's box no camera saw.
 
 use super::FreeSpace;
+use crate::camera::Silhouette;
 use crate::fusion::{SpaceMap, SpaceState};
 use crate::geometry::Point3;
 
 impl FreeSpace for SpaceMap {
     fn is_observed_free(&self, point: &Point3) -> bool {
         self.state_at(point) == SpaceState::Free
+    }
+}
+
+/// Space known to be empty: free in the fused grid (in front of the object), or off a view's
+/// object mask and in front of the table or background that view saw there.
+pub struct SeenFree<'a> {
+    /// The fused grid's known and unknown space.
+    pub space: &'a SpaceMap,
+    /// The silhouette of every fused view that had a mask.
+    pub silhouettes: &'a [&'a Silhouette],
+}
+
+impl FreeSpace for SeenFree<'_> {
+    fn is_observed_free(&self, point: &Point3) -> bool {
+        self.space.is_observed_free(point) || self.silhouettes.iter().any(|s| s.saw_past(point))
     }
 }
 

@@ -1,10 +1,12 @@
-//! What triangulation reads from one view: the calibrated camera and the 2-D detections.
-//! A full [`Frame`] carries depth, mask and colour too; a session keeps only this after the
-//! depth is fused, so the observations live on as their own type instead of as frames with
-//! empty buffers.
+//! What perception reads from one view once its depth is fused: the calibrated camera, the
+//! 2-D detections with the depth right under them, and the view's [`Silhouette`], which shape
+//! completion checks its predictions against. A full [`Frame`] carries the whole depth, mask
+//! and colour too; a session keeps only this, so the observations live on as their own type
+//! instead of as frames with empty buffers.
 
-use crate::camera::{Frame, Intrinsics, Keypoint2d};
+use crate::camera::{Frame, Intrinsics, Keypoint2d, Silhouette};
 use crate::geometry::Isometry3;
+use std::borrow::Cow;
 
 /// Half width, pixels, of the depth window a view keeps around each detection, so that a
 /// single view can still be lifted to 3-D after its depth image is dropped (see
@@ -25,6 +27,8 @@ pub struct KeypointView {
     pub depth_near_keypoints: Vec<(u32, u32, f32)>,
     /// The view had an object mask.
     pub masked: bool,
+    /// What the view saw beside the object (`None` without a mask).
+    pub silhouette: Option<Silhouette>,
 }
 
 impl KeypointView {
@@ -36,6 +40,7 @@ impl KeypointView {
             keypoints_2d: frame.keypoints_2d.clone(),
             depth_near_keypoints: kept_depth(frame),
             masked: frame.mask.is_some(),
+            silhouette: Silhouette::of_frame(frame),
         }
     }
 
@@ -48,6 +53,7 @@ impl KeypointView {
                 .map(|k| std::mem::size_of::<Keypoint2d>() + k.name.len())
                 .sum::<usize>()
             + self.depth_near_keypoints.len() * std::mem::size_of::<(u32, u32, f32)>()
+            + self.silhouette.as_ref().map_or(0, Silhouette::memory_bytes)
     }
 }
 
@@ -89,7 +95,7 @@ fn masked_depth(frame: &Frame, x: u32, y: u32) -> Option<f32> {
     frame.depth.get_m(x, y)
 }
 
-/// A view triangulation can read: a whole [`Frame`] or a [`KeypointView`].
+/// A view perception can read: a whole [`Frame`] or a [`KeypointView`].
 pub trait KeypointSource {
     /// The camera's intrinsics.
     fn intrinsics(&self) -> Intrinsics;
@@ -102,6 +108,8 @@ pub trait KeypointSource {
     fn object_depth_m(&self, x: u32, y: u32) -> Option<f32>;
     /// The view carries an object mask.
     fn has_mask(&self) -> bool;
+    /// What the view saw beside the object (`None` without a mask).
+    fn silhouette(&self) -> Option<Cow<'_, Silhouette>>;
 }
 
 impl KeypointSource for Frame {
@@ -119,6 +127,9 @@ impl KeypointSource for Frame {
     }
     fn has_mask(&self) -> bool {
         self.mask.is_some()
+    }
+    fn silhouette(&self) -> Option<Cow<'_, Silhouette>> {
+        Silhouette::of_frame(self).map(Cow::Owned)
     }
 }
 
@@ -140,5 +151,8 @@ impl KeypointSource for KeypointView {
     }
     fn has_mask(&self) -> bool {
         self.masked
+    }
+    fn silhouette(&self) -> Option<Cow<'_, Silhouette>> {
+        self.silhouette.as_ref().map(Cow::Borrowed)
     }
 }

@@ -14,8 +14,8 @@
 //! With a single frame, 2-D keypoints are lifted with the depth under them instead of
 //! triangulated (`keypoints::lift_single_view`).
 
-use crate::camera::Frame;
-use crate::completion::{complete, Completion, CompletionConfig, CompletionError};
+use crate::camera::{Frame, Silhouette};
+use crate::completion::{complete, Completion, CompletionConfig, CompletionError, SeenFree};
 use crate::fusion::{ExtractConfig, Extraction, FusionConfig, FusionError, PsdfGrid};
 use crate::geometry::{Plane, TriMesh};
 use crate::keypoints::{
@@ -136,12 +136,21 @@ pub fn perceive_with<V: KeypointSource>(
     // Completion: one call, its points appended to the surface the later stages read.
     let completion = match &options.completion {
         Some(config) => {
+            let silhouettes: Vec<_> = frames_keypoints
+                .iter()
+                .filter_map(KeypointSource::silhouette)
+                .collect();
+            let silhouettes: Vec<&Silhouette> = silhouettes.iter().map(|s| s.as_ref()).collect();
+            let seen_free = SeenFree {
+                space: &extraction.space,
+                silhouettes: &silhouettes,
+            };
             let completion = complete(
                 &extraction,
                 &keypoints.keypoints,
                 class,
                 Some(&options.table),
-                Some(&extraction.space),
+                Some(&seen_free),
                 config,
             )?;
             extraction.surface.append(&completion.surface);

@@ -60,16 +60,7 @@ pub async fn run_app(
     let planner = GraspPlannerServer::new(GrpcService::new(app.clone()))
         .max_decoding_message_size(max_message)
         .max_encoding_message_size(max_message);
-    let reflection_v1 = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1()
-        .map_err(|e| ServiceError::Internal(format!("reflection v1: {e}")))?;
-    let reflection_v1alpha = tonic_reflection::server::Builder::configure()
-        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
-        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
-        .build_v1alpha()
-        .map_err(|e| ServiceError::Internal(format!("reflection v1alpha: {e}")))?;
+    let (reflection_v1, reflection_v1alpha) = reflection_services()?;
     set_health(&health_reporter, app.is_ready()).await;
 
     let grpc = tonic::transport::Server::builder()
@@ -116,6 +107,32 @@ pub async fn run_app(
     Ok(())
 }
 
+/// gRPC server reflection (v1 and the v1alpha that older grpcurl versions ask for), listing
+/// the planner and the health service.
+fn reflection_services() -> Result<
+    (
+        tonic_reflection::server::v1::ServerReflectionServer<
+            impl tonic_reflection::server::v1::ServerReflection,
+        >,
+        tonic_reflection::server::v1alpha::ServerReflectionServer<
+            impl tonic_reflection::server::v1alpha::ServerReflection,
+        >,
+    ),
+    ServiceError,
+> {
+    let v1 = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1()
+        .map_err(|e| ServiceError::Internal(format!("reflection v1: {e}")))?;
+    let v1alpha = tonic_reflection::server::Builder::configure()
+        .register_encoded_file_descriptor_set(FILE_DESCRIPTOR_SET)
+        .register_encoded_file_descriptor_set(tonic_health::pb::FILE_DESCRIPTOR_SET)
+        .build_v1alpha()
+        .map_err(|e| ServiceError::Internal(format!("reflection v1alpha: {e}")))?;
+    Ok((v1, v1alpha))
+}
+
 async fn set_health(reporter: &tonic_health::server::HealthReporter, serving: bool) {
     if serving {
         reporter
@@ -158,7 +175,12 @@ fn spawn_sweeper(app: Arc<App>, mut stop: watch::Receiver<bool>) -> tokio::task:
         let mut ticker = tokio::time::interval(interval);
         loop {
             tokio::select! {
-                _ = ticker.tick() => app.sweep(),
+                _ = ticker.tick() => {
+                    app.sweep();
+                    // Histogram samples wait in the recorder until drained; a server nobody
+                    // scrapes must not hold them all.
+                    app.metrics.run_upkeep();
+                }
                 _ = stop.wait_for(|s| *s) => break,
             }
         }
