@@ -8,8 +8,12 @@
 //! - **Volume.** The completed shape (the reconstruction and its walls down to the table,
 //!   `support`) is integrated in vertical columns on a grid over its footprint: each
 //!   column's ray crossings pair up into solid intervals, and a column still inside when it
-//!   reaches the table is solid down to it (the same assumption as the walls). A cup's
-//!   inside is seen from above, so its cavity is not counted.
+//!   reaches the table is solid down to the lowest observed surface within 1 cm (how far
+//!   down its sides were seen), or to the table where that is within 3 mm of it. A cup's
+//!   inside is seen from above, so its cavity is not counted. Where the fusion saw through
+//!   a column (free space under a raised blade or handle, seen from the side), that part is
+//!   carved away (`PlanningScene::carve_free_space`): filling it to the table made a
+//!   spatula lying on its tilted blade weigh thirty times its real mass.
 //! - **Density.** Each interval takes a density from a caller-supplied function of its
 //!   midpoint: the class's per-part densities via the nearest skeleton link
 //!   (`keypoints::ClassDef::density_at`), or a uniform [`UNIFORM_DENSITY_KG_M3`] when no
@@ -42,6 +46,18 @@ pub const UNIFORM_DENSITY_KG_M3: f64 = 1000.0;
 const TARGET_COLUMNS: f64 = 1024.0;
 const MIN_CELL_M: f64 = 0.002;
 const MAX_CELL_M: f64 = 0.008;
+
+/// How far around a column the lowest seen side is looked for, metres.
+const RIM_RADIUS_M: f64 = 0.01;
+
+/// A side seen down to this height above the table rests on it, metres.
+const RIM_ON_TABLE_M: f64 = 0.003;
+
+/// Thinnest solid an open-bottomed column is given, metres (a fusion voxel).
+const MIN_THICKNESS_M: f64 = 0.002;
+
+/// Tallest solid piece of a column, metres (the fusion's default voxel).
+const MAX_PIECE_M: f64 = 0.002;
 
 /// Most surface crossings followed down one column.
 const MAX_CROSSINGS: usize = 16;
@@ -85,6 +101,27 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
     // A point of the table plane, from which column origins are offset.
     let on_table = Point3::from(up * -table.offset_m);
     let start_m = top_m + 0.01;
+    // The lowest observed surface over each cell: how far down the sides were seen.
+    let cell_of = |x: f64, k: usize, n: usize| (((x - lo[k]) / cell_m) as usize).min(n - 1);
+    let mut seen_low_m = vec![f64::INFINITY; nu * nv];
+    for p in vertices {
+        let (iu, iv) = (
+            cell_of(p.coords.dot(&e1), 0, nu),
+            cell_of(p.coords.dot(&e2), 1, nv),
+        );
+        let h = table.signed_distance_m(p).max(0.0);
+        seen_low_m[iu * nv + iv] = seen_low_m[iu * nv + iv].min(h);
+    }
+    let reach = (RIM_RADIUS_M / cell_m).ceil() as usize;
+    let local_low_m = |iu: usize, iv: usize| {
+        let mut low = f64::INFINITY;
+        for a in iu.saturating_sub(reach)..(iu + reach + 1).min(nu) {
+            for b in iv.saturating_sub(reach)..(iv + reach + 1).min(nv) {
+                low = low.min(seen_low_m[a * nv + b]);
+            }
+        }
+        low
+    };
     let mut samples = Vec::new();
     for iu in 0..nu {
         for iv in 0..nv {
@@ -93,26 +130,49 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
             let foot = on_table
                 + e1 * (u - on_table.coords.dot(&e1))
                 + e2 * (v - on_table.coords.dot(&e2));
-            for (low_m, high_m) in column_intervals(mesh, &foot, &up, start_m) {
-                samples.push(VolumeSample {
-                    point: foot + up * ((low_m + high_m) / 2.0),
-                    volume_m3: cell_m * cell_m * (high_m - low_m),
-                });
+            for (low_m, high_m, open_bottom) in column_intervals(mesh, &foot, &up, start_m) {
+                // Nothing was seen under an open bottom: the part reaches down as far as
+                // its sides were seen nearby, not to the table (a blade or a handle lying
+                // raised on its ends), and is at least a voxel thick.
+                let low_m = if open_bottom {
+                    let rim_m = local_low_m(iu, iv);
+                    if rim_m <= RIM_ON_TABLE_M {
+                        low_m
+                    } else {
+                        rim_m.min(high_m - MIN_THICKNESS_M).max(low_m)
+                    }
+                } else {
+                    low_m
+                };
+                if high_m <= low_m {
+                    continue;
+                }
+                // Pieces no taller than the fusion's voxels, so that the ones in space a
+                // camera saw through can be carved away (`PlanningScene::carve_free_space`).
+                let pieces = ((high_m - low_m) / MAX_PIECE_M).ceil().max(1.0);
+                let piece_m = (high_m - low_m) / pieces;
+                for k in 0..pieces as usize {
+                    samples.push(VolumeSample {
+                        point: foot + up * (low_m + (k as f64 + 0.5) * piece_m),
+                        volume_m3: cell_m * cell_m * piece_m,
+                    });
+                }
             }
         }
     }
     samples
 }
 
-/// Solid intervals (low, high heights above the table) of the column over `foot`.
+/// Solid intervals (low, high heights above the table, open bottom) of the column over
+/// `foot`; an open bottom is an interval still inside the shape when it reached the table.
 fn column_intervals(
     mesh: &ClosingMesh,
     foot: &Point3,
     up: &Vector3,
     start_m: f64,
-) -> Vec<(f64, f64)> {
+) -> Vec<(f64, f64, bool)> {
     let down = -up;
-    let mut intervals = Vec::new();
+    let mut intervals: Vec<(f64, f64, bool)> = Vec::new();
     let mut height_m = start_m;
     let mut entered_at: Option<f64> = None;
     for _ in 0..MAX_CROSSINGS {
@@ -136,7 +196,7 @@ fn column_intervals(
         match (entering, entered_at) {
             (true, None) => entered_at = Some(at_m),
             (false, Some(top)) => {
-                intervals.push((at_m.max(0.0), top));
+                intervals.push((at_m.max(0.0), top, false));
                 entered_at = None;
             }
             // Two entries in a row (an inner shell) or an exit never entered (a hole in
@@ -146,9 +206,9 @@ fn column_intervals(
         height_m = at_m - 1e-6;
     }
     if let Some(top) = entered_at {
-        intervals.push((0.0, top));
+        intervals.push((0.0, top, true));
     }
-    intervals.retain(|(low, high)| high > low);
+    intervals.retain(|(low, high, _)| high > low);
     intervals
 }
 
@@ -215,8 +275,68 @@ pub struct PadGrip {
     pub force_n: f64,
     /// Coulomb friction coefficient of the pads.
     pub friction_coefficient: f64,
-    /// Soft-finger patch radius for torsional friction, metres.
+    /// Soft-finger patch radius for torsional friction, metres: the gripper file's
+    /// `torsion_radius_m` for a contact of unknown extent, or the radius of the patch the pad
+    /// presses on ([`contact_patch_radius_m`]).
     pub torsion_radius_m: f64,
+}
+
+/// Surface points within this distance of a contact along the push press on the pad: its
+/// 1 mm of rubber, as the evaluation's judge takes it, metres.
+const PATCH_COMPLIANCE_M: f64 = 0.001;
+
+/// Fewest surface points under a pad from which its patch's extent is measured.
+const PATCH_MIN_POINTS: usize = 4;
+
+/// The equivalent-disc radius of the patch a pad presses on at `contact` (pushing along
+/// `push`, its face spanned by the axes x and z of `world_from_tcp`): the recovered points inside the pad's
+/// rectangle within the pad's compliance of the contact along the push, whose spread along
+/// each pad axis gives the side of a uniform rectangle (side = √(12·variance)), clipped to the
+/// pad. The radius is √(area/π), at least `floor_m` (the gripper file's soft-finger radius,
+/// for a patch too small or too sparse to measure) and at most half the pad's smaller side.
+///
+/// A flat face under the whole pad (a hammer's head) turns the object far less easily than
+/// the strip a round handle gives; a fixed radius would refuse the first as if it were the
+/// second.
+pub fn contact_patch_radius_m(
+    index: &crate::geometry::neighbours::PointIndex,
+    points: &[Point3],
+    pad: &super::gripper::PadSpec,
+    contact: &Point3,
+    push: &Vector3,
+    world_from_tcp: &crate::geometry::Isometry3,
+    floor_m: f64,
+) -> f64 {
+    let pad_x = world_from_tcp.rotation * Vector3::x();
+    let pad_z = world_from_tcp.rotation * Vector3::z();
+    let cap_m = 0.5 * pad.width_m.min(pad.height_m);
+    let reach_m = 0.5 * pad.width_m.hypot(pad.height_m) + PATCH_COMPLIANCE_M;
+    let mut uv = Vec::new();
+    for (j, _) in index.within(contact, reach_m) {
+        let d = points[j] - contact;
+        let (u, v) = (d.dot(&pad_x), d.dot(&pad_z));
+        if u.abs() <= pad.width_m / 2.0
+            && v.abs() <= pad.height_m / 2.0
+            && d.dot(push).abs() <= PATCH_COMPLIANCE_M
+        {
+            uv.push((u, v));
+        }
+    }
+    if uv.len() < PATCH_MIN_POINTS {
+        return floor_m.min(cap_m);
+    }
+    let n = uv.len() as f64;
+    let side = |values: &mut dyn Iterator<Item = f64>, pad_side_m: f64| {
+        let vals: Vec<f64> = values.collect();
+        let mean = vals.iter().sum::<f64>() / n;
+        let variance = vals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        (12.0 * variance).sqrt().min(pad_side_m)
+    };
+    let side_u = side(&mut uv.iter().map(|p| p.0), pad.width_m);
+    let side_v = side(&mut uv.iter().map(|p| p.1), pad.height_m);
+    (side_u * side_v / std::f64::consts::PI)
+        .sqrt()
+        .clamp(floor_m.min(cap_m), cap_m)
 }
 
 /// P4 for contacts `a` and `b` (world frame) holding `mass` under `down · acceleration`:

@@ -6,7 +6,7 @@ use super::closing::{close_fingers, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
 use super::hand::HandGeometry;
-use super::mass::{p4_hold, MassEstimate, PadGrip};
+use super::mass::{contact_patch_radius_m, p4_hold, MassEstimate, PadGrip};
 use super::optimise::optimise;
 use super::patch::patch_normal;
 use super::refusal::refusal;
@@ -147,7 +147,7 @@ impl Context<'_> {
                 mass,
                 &-self.scene.table.normal.into_inner(),
                 cfg.p4_load_factor_g * super::mass::GRAVITY_M_S2,
-                &self.grip,
+                &self.pad_grip(&contacts, &line, &tcp),
             )
         });
         if self.p4_active && p4 <= 0.0 {
@@ -196,6 +196,30 @@ impl Context<'_> {
             push,
             tcp,
         )
+    }
+
+    /// The pads' grip at these contacts: torsional friction over the smaller of the two
+    /// patches the pads press on (`mass::contact_patch_radius_m`).
+    fn pad_grip(&self, contacts: &[Contact], line: &Vector3, tcp: &Isometry3) -> PadGrip {
+        let radius_m = contacts
+            .iter()
+            .zip([*line, -*line])
+            .map(|(c, push)| {
+                contact_patch_radius_m(
+                    &self.scene.index,
+                    &self.surface.points,
+                    &self.gripper.pad,
+                    &c.point,
+                    &push,
+                    tcp,
+                    self.grip.torsion_radius_m,
+                )
+            })
+            .fold(f64::INFINITY, f64::min);
+        PadGrip {
+            torsion_radius_m: radius_m,
+            ..self.grip
+        }
     }
 
     /// Radius of the patch a pad feels, metres.

@@ -76,6 +76,18 @@ impl PlanningScene {
         &self.table
     }
 
+    /// Removes the solid pieces of the mass estimate that lie in space a camera saw
+    /// through (`is_free`, e.g. the fusion's `SpaceMap`), and re-estimates the mass with the
+    /// uniform density (call before [`PlanningScene::set_densities`]).
+    pub fn carve_free_space(&mut self, is_free: impl Fn(&Point3) -> bool) {
+        self.volume.retain(|s| !is_free(&s.point));
+        self.mass = MassEstimate::from_samples(
+            &self.volume,
+            |_| UNIFORM_DENSITY_KG_M3,
+            DensitySource::Uniform,
+        );
+    }
+
     /// Re-estimates the mass with a density per point of the object (kg/m³), e.g. the
     /// class's parts by nearest skeleton link (`keypoints::ClassDef::density_at`).
     pub fn set_densities(&mut self, density_kg_m3: impl Fn(&Point3) -> f64) {

@@ -262,6 +262,8 @@ impl ObjectSession {
                     &perception.extraction.mesh,
                     &table,
                 )?;
+                let space = &perception.extraction.space;
+                scene.carve_free_space(|p| space.state_at(p) == crate::fusion::SpaceState::Free);
                 scene.set_class_densities(&class, &perception.keypoints.keypoints);
                 let scene = Arc::new(scene);
                 cached.scene = Some(scene.clone());
