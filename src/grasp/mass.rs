@@ -8,7 +8,7 @@
 //! - **Volume.** The completed shape (the reconstruction and its walls down to the table,
 //!   `support`) is integrated in vertical columns on a grid over its footprint: each
 //!   column's ray crossings pair up into solid intervals, and a column still inside when it
-//!   reaches the table is solid down to the lowest observed surface within 1 cm (how far
+//!   reaches the table is solid down to the lowest observed surface within 2 cm (how far
 //!   down its sides were seen), or to the table where that is within 3 mm of it. A cup's
 //!   inside is seen from above, so its cavity is not counted. Where the fusion saw through
 //!   a column (free space under a raised blade or handle, seen from the side), that part is
@@ -48,7 +48,7 @@ const MIN_CELL_M: f64 = 0.002;
 const MAX_CELL_M: f64 = 0.008;
 
 /// How far around a column the lowest seen side is looked for, metres.
-const RIM_RADIUS_M: f64 = 0.01;
+const RIM_RADIUS_M: f64 = 0.02;
 
 /// A side seen down to this height above the table rests on it, metres.
 const RIM_ON_TABLE_M: f64 = 0.003;
@@ -438,6 +438,76 @@ mod tests {
             "{}",
             m.centre_of_mass
         );
+    }
+
+    #[test]
+    fn a_raised_plate_seen_from_above_is_not_filled_down_to_the_table() {
+        // A 60 × 30 × 3 mm plate held 20 mm above the table, its underside never seen (the
+        // mesh has no bottom face): 5.4 cm³, where filling to the table would give 41 cm³.
+        let mut mesh = box_on_table([0.06, 0.03, 0.003], [0.0, 0.0]);
+        for v in &mut mesh.vertices {
+            v.z += 0.02;
+        }
+        mesh.triangles.drain(0..2);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        assert!(
+            m.volume_m3 > 3.0e-6 && m.volume_m3 < 8.0e-6,
+            "{} cm³",
+            m.volume_m3 * 1e6
+        );
+        assert!(
+            (m.centre_of_mass.z - 0.0215).abs() < 0.002,
+            "{}",
+            m.centre_of_mass
+        );
+        // A box standing on the table with the same open bottom is still solid to it.
+        let mut mesh = box_on_table([0.03, 0.03, 0.03], [0.0, 0.0]);
+        mesh.triangles.drain(0..2);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        assert!((m.volume_m3 - 2.7e-5).abs() < 2.0e-6, "{}", m.volume_m3);
+    }
+
+    #[test]
+    fn a_flat_face_gives_the_pad_a_wider_patch_than_a_thin_handle() {
+        use crate::geometry::neighbours::PointIndex;
+        use crate::geometry::Isometry3;
+        use crate::grasp::analytic::{cylinder_on_table, sampled_surface};
+        let pad = crate::grasp::PadSpec {
+            width_m: 0.018,
+            height_m: 0.018,
+            friction_coefficient: 0.5,
+            torsion_radius_m: 0.004,
+        };
+        // The pad faces −x (TCP y = +x), its face spanned by world y (TCP x) and −z (TCP z).
+        let tcp = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.03),
+            crate::grasp::candidates::tcp_rotation(&Vector3::x(), &-Vector3::z()),
+        );
+        let push = -Vector3::x();
+        // A 25 mm-thick block: its +x face fills the whole 18 mm pad.
+        let block = box_on_table([0.025, 0.1, 0.06], [0.0, 0.0]);
+        let surface = sampled_surface(&block, 20000, 0.0, 3);
+        let index = PointIndex::new(&surface.points);
+        let contact = Point3::new(0.0125, 0.0, 0.03);
+        let flat =
+            contact_patch_radius_m(&index, &surface.points, &pad, &contact, &push, &tcp, 0.004);
+        // An 18 × 18 mm square is a disc of 10.2 mm: capped at the pad's half side.
+        assert!((flat - 0.009).abs() < 1e-9, "{flat}");
+        // An upright 6 mm-radius rod touches the pad along a strip 2·√(2·6·1) = 6.9 mm wide.
+        let rod = cylinder_on_table(0.006, 0.06, 64);
+        let surface = sampled_surface(&rod, 20000, 0.0, 3);
+        let index = PointIndex::new(&surface.points);
+        let contact = Point3::new(0.006, 0.0, 0.03);
+        let strip =
+            contact_patch_radius_m(&index, &surface.points, &pad, &contact, &push, &tcp, 0.004);
+        // √(18 × 6.9 / π) = 6.3 mm, within the sampling's spread.
+        assert!(strip > 0.005 && strip < 0.0075, "{strip}");
+        // Nothing under the pad: the gripper file's radius.
+        let far = Point3::new(0.2, 0.0, 0.03);
+        let none = contact_patch_radius_m(&index, &surface.points, &pad, &far, &push, &tcp, 0.004);
+        assert_eq!(none, 0.004);
     }
 
     #[test]
