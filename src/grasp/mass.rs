@@ -59,6 +59,10 @@ const MIN_THICKNESS_M: f64 = 0.002;
 /// Tallest solid piece of a column, metres (the fusion's default voxel).
 const MAX_PIECE_M: f64 = 0.002;
 
+/// How far below the table plane a column still looks for the object's own bottom face (a
+/// closed mesh resting on the table), metres.
+const BOTTOM_PROBE_M: f64 = 0.001;
+
 /// Most surface crossings followed down one column.
 const MAX_CROSSINGS: usize = 16;
 
@@ -104,13 +108,27 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
     // The lowest observed surface over each cell: how far down the sides were seen.
     let cell_of = |x: f64, k: usize, n: usize| (((x - lo[k]) / cell_m) as usize).min(n - 1);
     let mut seen_low_m = vec![f64::INFINITY; nu * nv];
-    for p in vertices {
+    let mut mark = |p: &Point3| {
         let (iu, iv) = (
             cell_of(p.coords.dot(&e1), 0, nu),
             cell_of(p.coords.dot(&e2), 1, nv),
         );
         let h = table.signed_distance_m(p).max(0.0);
         seen_low_m[iu * nv + iv] = seen_low_m[iu * nv + iv].min(h);
+    };
+    // Along every edge, not only at the vertices: a coarse mesh's side faces reach down
+    // between vertices centimetres apart.
+    for tri in mesh.observed.indices() {
+        for k in 0..3 {
+            let (a, b) = (
+                vertices[tri[k] as usize],
+                vertices[tri[(k + 1) % 3] as usize],
+            );
+            let steps = ((b - a).norm() / (cell_m / 2.0)).ceil().max(1.0) as usize;
+            for i in 0..=steps {
+                mark(&(a + (b - a) * (i as f64 / steps as f64)));
+            }
+        }
     }
     let reach = (RIM_RADIUS_M / cell_m).ceil() as usize;
     let local_low_m = |iu: usize, iv: usize| {
@@ -183,8 +201,11 @@ fn column_intervals(
         let hit = mesh
             .parts()
             .filter_map(|(part, _)| {
-                let (t, h) =
-                    CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, height_m, false)?;
+                let (t, h) = CompositeShapeRef(part).cast_local_ray_and_get_normal(
+                    &ray,
+                    height_m + BOTTOM_PROBE_M,
+                    false,
+                )?;
                 let n = part.triangle(t).normal().map(|n| n.into_inner())?;
                 Some((h.time_of_impact, n.dot(&down) < 0.0))
             })
