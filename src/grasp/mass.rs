@@ -12,8 +12,9 @@
 //!   down its sides were seen), or to the table where that is within 3 mm of it. A cup's
 //!   inside is seen from above, so its cavity is not counted. Where the fusion saw through
 //!   a column (free space under a raised blade or handle, seen from the side), that part is
-//!   carved away (`PlanningScene::carve_free_space`): filling it to the table made a
-//!   spatula lying on its tilted blade weigh thirty times its real mass.
+//!   carved away (`PlanningScene::carve_free_space`). Filling every unseen underside to the
+//!   table gave a spatula lying on its tilted blade twice the volume estimated now (213
+//!   against 109 cm³), and P4 refused every grasp on it. Departure: the paper has no mass.
 //! - **Density.** Each interval takes a density from a caller-supplied function of its
 //!   midpoint: the class's per-part densities via the nearest skeleton link
 //!   (`keypoints::ClassDef::density_at`), or a uniform [`UNIFORM_DENSITY_KG_M3`] when no
@@ -21,7 +22,8 @@
 //! - **Load.** The weight times a lift margin (1.5 g by default, the evaluation's figure)
 //!   acts at the centre of mass. Its torque about the contacts' midpoint splits into the
 //!   component along the contact line, which only the pads' torsional friction resists
-//!   ((2/3)·μ·r per newton each, r = the gripper file's `torsion_radius_m`), and the rest,
+//!   ((2/3)·μ·r per newton each, r = the equivalent-disc radius of the patch the pad presses
+//!   on, [`contact_patch_radius_m`], at least the gripper file's `torsion_radius_m`), and the rest,
 //!   which a couple of tangential forces across the fingers carries, on top of half the
 //!   weight each. Each pad is squeezed with the gripper's rated force less half the weight's
 //!   component along the line. The utilisation u of the worse pad's elliptic limit surface,
