@@ -8,8 +8,13 @@
 //! - **Volume.** The completed shape (the reconstruction and its walls down to the table,
 //!   `support`) is integrated in vertical columns on a grid over its footprint: each
 //!   column's ray crossings pair up into solid intervals, and a column still inside when it
-//!   reaches the table is solid down to it (the same assumption as the walls). A cup's
-//!   inside is seen from above, so its cavity is not counted.
+//!   reaches the table is solid down to the lowest observed surface within 2 cm (how far
+//!   down its sides were seen), or to the table where that is within 3 mm of it. A cup's
+//!   inside is seen from above, so its cavity is not counted. Where the fusion saw through
+//!   a column (free space under a raised blade or handle, seen from the side), that part is
+//!   carved away (`PlanningScene::carve_free_space`). Filling every unseen underside to the
+//!   table gave a spatula lying on its tilted blade twice the volume estimated now (213
+//!   against 109 cm³), and P4 refused every grasp on it. Departure: the paper has no mass.
 //! - **Density.** Each interval takes a density from a caller-supplied function of its
 //!   midpoint: the class's per-part densities via the nearest skeleton link
 //!   (`keypoints::ClassDef::density_at`), or a uniform [`UNIFORM_DENSITY_KG_M3`] when no
@@ -17,7 +22,8 @@
 //! - **Load.** The weight times a lift margin (1.5 g by default, the evaluation's figure)
 //!   acts at the centre of mass. Its torque about the contacts' midpoint splits into the
 //!   component along the contact line, which only the pads' torsional friction resists
-//!   ((2/3)·μ·r per newton each, r = the gripper file's `torsion_radius_m`), and the rest,
+//!   ((2/3)·μ·r per newton each, r = the equivalent-disc radius of the patch the pad presses
+//!   on, [`contact_patch_radius_m`], at least the gripper file's `torsion_radius_m`), and the rest,
 //!   which a couple of tangential forces across the fingers carries, on top of half the
 //!   weight each. Each pad is squeezed with the gripper's rated force less half the weight's
 //!   component along the line. The utilisation u of the worse pad's elliptic limit surface,
@@ -42,6 +48,22 @@ pub const UNIFORM_DENSITY_KG_M3: f64 = 1000.0;
 const TARGET_COLUMNS: f64 = 1024.0;
 const MIN_CELL_M: f64 = 0.002;
 const MAX_CELL_M: f64 = 0.008;
+
+/// How far around a column the lowest seen side is looked for, metres.
+const RIM_RADIUS_M: f64 = 0.02;
+
+/// A side seen down to this height above the table rests on it, metres.
+const RIM_ON_TABLE_M: f64 = 0.003;
+
+/// Thinnest solid an open-bottomed column is given, metres (a fusion voxel).
+const MIN_THICKNESS_M: f64 = 0.002;
+
+/// Tallest solid piece of a column, metres (the fusion's default voxel).
+const MAX_PIECE_M: f64 = 0.002;
+
+/// How far below the table plane a column still looks for the object's own bottom face (a
+/// closed mesh resting on the table), metres.
+const BOTTOM_PROBE_M: f64 = 0.001;
 
 /// Most surface crossings followed down one column.
 const MAX_CROSSINGS: usize = 16;
@@ -85,6 +107,41 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
     // A point of the table plane, from which column origins are offset.
     let on_table = Point3::from(up * -table.offset_m);
     let start_m = top_m + 0.01;
+    // The lowest observed surface over each cell: how far down the sides were seen.
+    let cell_of = |x: f64, k: usize, n: usize| (((x - lo[k]) / cell_m) as usize).min(n - 1);
+    let mut seen_low_m = vec![f64::INFINITY; nu * nv];
+    let mut mark = |p: &Point3| {
+        let (iu, iv) = (
+            cell_of(p.coords.dot(&e1), 0, nu),
+            cell_of(p.coords.dot(&e2), 1, nv),
+        );
+        let h = table.signed_distance_m(p).max(0.0);
+        seen_low_m[iu * nv + iv] = seen_low_m[iu * nv + iv].min(h);
+    };
+    // Along every edge, not only at the vertices: a coarse mesh's side faces reach down
+    // between vertices centimetres apart.
+    for tri in mesh.observed.indices() {
+        for k in 0..3 {
+            let (a, b) = (
+                vertices[tri[k] as usize],
+                vertices[tri[(k + 1) % 3] as usize],
+            );
+            let steps = ((b - a).norm() / (cell_m / 2.0)).ceil().max(1.0) as usize;
+            for i in 0..=steps {
+                mark(&(a + (b - a) * (i as f64 / steps as f64)));
+            }
+        }
+    }
+    let reach = (RIM_RADIUS_M / cell_m).ceil() as usize;
+    let local_low_m = |iu: usize, iv: usize| {
+        let mut low = f64::INFINITY;
+        for a in iu.saturating_sub(reach)..(iu + reach + 1).min(nu) {
+            for b in iv.saturating_sub(reach)..(iv + reach + 1).min(nv) {
+                low = low.min(seen_low_m[a * nv + b]);
+            }
+        }
+        low
+    };
     let mut samples = Vec::new();
     for iu in 0..nu {
         for iv in 0..nv {
@@ -93,26 +150,49 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
             let foot = on_table
                 + e1 * (u - on_table.coords.dot(&e1))
                 + e2 * (v - on_table.coords.dot(&e2));
-            for (low_m, high_m) in column_intervals(mesh, &foot, &up, start_m) {
-                samples.push(VolumeSample {
-                    point: foot + up * ((low_m + high_m) / 2.0),
-                    volume_m3: cell_m * cell_m * (high_m - low_m),
-                });
+            for (low_m, high_m, open_bottom) in column_intervals(mesh, &foot, &up, start_m) {
+                // Nothing was seen under an open bottom: the part reaches down as far as
+                // its sides were seen nearby, not to the table (a blade or a handle lying
+                // raised on its ends), and is at least a voxel thick.
+                let low_m = if open_bottom {
+                    let rim_m = local_low_m(iu, iv);
+                    if rim_m <= RIM_ON_TABLE_M {
+                        low_m
+                    } else {
+                        rim_m.min(high_m - MIN_THICKNESS_M).max(low_m)
+                    }
+                } else {
+                    low_m
+                };
+                if high_m <= low_m {
+                    continue;
+                }
+                // Pieces no taller than the fusion's voxels, so that the ones in space a
+                // camera saw through can be carved away (`PlanningScene::carve_free_space`).
+                let pieces = ((high_m - low_m) / MAX_PIECE_M).ceil().max(1.0);
+                let piece_m = (high_m - low_m) / pieces;
+                for k in 0..pieces as usize {
+                    samples.push(VolumeSample {
+                        point: foot + up * (low_m + (k as f64 + 0.5) * piece_m),
+                        volume_m3: cell_m * cell_m * piece_m,
+                    });
+                }
             }
         }
     }
     samples
 }
 
-/// Solid intervals (low, high heights above the table) of the column over `foot`.
+/// Solid intervals (low, high heights above the table, open bottom) of the column over
+/// `foot`; an open bottom is an interval still inside the shape when it reached the table.
 fn column_intervals(
     mesh: &ClosingMesh,
     foot: &Point3,
     up: &Vector3,
     start_m: f64,
-) -> Vec<(f64, f64)> {
+) -> Vec<(f64, f64, bool)> {
     let down = -up;
-    let mut intervals = Vec::new();
+    let mut intervals: Vec<(f64, f64, bool)> = Vec::new();
     let mut height_m = start_m;
     let mut entered_at: Option<f64> = None;
     for _ in 0..MAX_CROSSINGS {
@@ -123,8 +203,11 @@ fn column_intervals(
         let hit = mesh
             .parts()
             .filter_map(|(part, _)| {
-                let (t, h) =
-                    CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, height_m, false)?;
+                let (t, h) = CompositeShapeRef(part).cast_local_ray_and_get_normal(
+                    &ray,
+                    height_m + BOTTOM_PROBE_M,
+                    false,
+                )?;
                 let n = part.triangle(t).normal().map(|n| n.into_inner())?;
                 Some((h.time_of_impact, n.dot(&down) < 0.0))
             })
@@ -136,7 +219,7 @@ fn column_intervals(
         match (entering, entered_at) {
             (true, None) => entered_at = Some(at_m),
             (false, Some(top)) => {
-                intervals.push((at_m.max(0.0), top));
+                intervals.push((at_m.max(0.0), top, false));
                 entered_at = None;
             }
             // Two entries in a row (an inner shell) or an exit never entered (a hole in
@@ -146,9 +229,9 @@ fn column_intervals(
         height_m = at_m - 1e-6;
     }
     if let Some(top) = entered_at {
-        intervals.push((0.0, top));
+        intervals.push((0.0, top, true));
     }
-    intervals.retain(|(low, high)| high > low);
+    intervals.retain(|(low, high, _)| high > low);
     intervals
 }
 
@@ -215,8 +298,68 @@ pub struct PadGrip {
     pub force_n: f64,
     /// Coulomb friction coefficient of the pads.
     pub friction_coefficient: f64,
-    /// Soft-finger patch radius for torsional friction, metres.
+    /// Soft-finger patch radius for torsional friction, metres: the gripper file's
+    /// `torsion_radius_m` for a contact of unknown extent, or the radius of the patch the pad
+    /// presses on ([`contact_patch_radius_m`]).
     pub torsion_radius_m: f64,
+}
+
+/// Surface points within this distance of a contact along the push press on the pad: its
+/// 1 mm of rubber, as the evaluation's judge takes it, metres.
+const PATCH_COMPLIANCE_M: f64 = 0.001;
+
+/// Fewest surface points under a pad from which its patch's extent is measured.
+const PATCH_MIN_POINTS: usize = 4;
+
+/// The equivalent-disc radius of the patch a pad presses on at `contact` (pushing along
+/// `push`, its face spanned by the axes x and z of `world_from_tcp`): the recovered points inside the pad's
+/// rectangle within the pad's compliance of the contact along the push, whose spread along
+/// each pad axis gives the side of a uniform rectangle (side = √(12·variance)), clipped to the
+/// pad. The radius is √(area/π), at least `floor_m` (the gripper file's soft-finger radius,
+/// for a patch too small or too sparse to measure) and at most half the pad's smaller side.
+///
+/// A flat face under the whole pad (a hammer's head) turns the object far less easily than
+/// the strip a round handle gives; a fixed radius would refuse the first as if it were the
+/// second.
+pub fn contact_patch_radius_m(
+    index: &crate::geometry::neighbours::PointIndex,
+    points: &[Point3],
+    pad: &super::gripper::PadSpec,
+    contact: &Point3,
+    push: &Vector3,
+    world_from_tcp: &crate::geometry::Isometry3,
+    floor_m: f64,
+) -> f64 {
+    let pad_x = world_from_tcp.rotation * Vector3::x();
+    let pad_z = world_from_tcp.rotation * Vector3::z();
+    let cap_m = 0.5 * pad.width_m.min(pad.height_m);
+    let reach_m = 0.5 * pad.width_m.hypot(pad.height_m) + PATCH_COMPLIANCE_M;
+    let mut uv = Vec::new();
+    for (j, _) in index.within(contact, reach_m) {
+        let d = points[j] - contact;
+        let (u, v) = (d.dot(&pad_x), d.dot(&pad_z));
+        if u.abs() <= pad.width_m / 2.0
+            && v.abs() <= pad.height_m / 2.0
+            && d.dot(push).abs() <= PATCH_COMPLIANCE_M
+        {
+            uv.push((u, v));
+        }
+    }
+    if uv.len() < PATCH_MIN_POINTS {
+        return floor_m.min(cap_m);
+    }
+    let n = uv.len() as f64;
+    let side = |values: &mut dyn Iterator<Item = f64>, pad_side_m: f64| {
+        let vals: Vec<f64> = values.collect();
+        let mean = vals.iter().sum::<f64>() / n;
+        let variance = vals.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n;
+        (12.0 * variance).sqrt().min(pad_side_m)
+    };
+    let side_u = side(&mut uv.iter().map(|p| p.0), pad.width_m);
+    let side_v = side(&mut uv.iter().map(|p| p.1), pad.height_m);
+    (side_u * side_v / std::f64::consts::PI)
+        .sqrt()
+        .clamp(floor_m.min(cap_m), cap_m)
 }
 
 /// P4 for contacts `a` and `b` (world frame) holding `mass` under `down · acceleration`:
@@ -318,6 +461,76 @@ mod tests {
             "{}",
             m.centre_of_mass
         );
+    }
+
+    #[test]
+    fn a_raised_plate_seen_from_above_is_not_filled_down_to_the_table() {
+        // A 60 × 30 × 3 mm plate held 20 mm above the table, its underside never seen (the
+        // mesh has no bottom face): 5.4 cm³, where filling to the table would give 41 cm³.
+        let mut mesh = box_on_table([0.06, 0.03, 0.003], [0.0, 0.0]);
+        for v in &mut mesh.vertices {
+            v.z += 0.02;
+        }
+        mesh.triangles.drain(0..2);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        assert!(
+            m.volume_m3 > 3.0e-6 && m.volume_m3 < 8.0e-6,
+            "{} cm³",
+            m.volume_m3 * 1e6
+        );
+        assert!(
+            (m.centre_of_mass.z - 0.0215).abs() < 0.002,
+            "{}",
+            m.centre_of_mass
+        );
+        // A box standing on the table with the same open bottom is still solid to it.
+        let mut mesh = box_on_table([0.03, 0.03, 0.03], [0.0, 0.0]);
+        mesh.triangles.drain(0..2);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        assert!((m.volume_m3 - 2.7e-5).abs() < 2.0e-6, "{}", m.volume_m3);
+    }
+
+    #[test]
+    fn a_flat_face_gives_the_pad_a_wider_patch_than_a_thin_handle() {
+        use crate::geometry::neighbours::PointIndex;
+        use crate::geometry::Isometry3;
+        use crate::grasp::analytic::{cylinder_on_table, sampled_surface};
+        let pad = crate::grasp::PadSpec {
+            width_m: 0.018,
+            height_m: 0.018,
+            friction_coefficient: 0.5,
+            torsion_radius_m: 0.004,
+        };
+        // The pad faces −x (TCP y = +x), its face spanned by world y (TCP x) and −z (TCP z).
+        let tcp = Isometry3::from_parts(
+            nalgebra::Translation3::new(0.0, 0.0, 0.03),
+            crate::grasp::candidates::tcp_rotation(&Vector3::x(), &-Vector3::z()),
+        );
+        let push = -Vector3::x();
+        // A 25 mm-thick block: its +x face fills the whole 18 mm pad.
+        let block = box_on_table([0.025, 0.1, 0.06], [0.0, 0.0]);
+        let surface = sampled_surface(&block, 20000, 0.0, 3);
+        let index = PointIndex::new(&surface.points);
+        let contact = Point3::new(0.0125, 0.0, 0.03);
+        let flat =
+            contact_patch_radius_m(&index, &surface.points, &pad, &contact, &push, &tcp, 0.004);
+        // An 18 × 18 mm square is a disc of 10.2 mm: capped at the pad's half side.
+        assert!((flat - 0.009).abs() < 1e-9, "{flat}");
+        // An upright 6 mm-radius rod touches the pad along a strip 2·√(2·6·1) = 6.9 mm wide.
+        let rod = cylinder_on_table(0.006, 0.06, 64);
+        let surface = sampled_surface(&rod, 20000, 0.0, 3);
+        let index = PointIndex::new(&surface.points);
+        let contact = Point3::new(0.006, 0.0, 0.03);
+        let strip =
+            contact_patch_radius_m(&index, &surface.points, &pad, &contact, &push, &tcp, 0.004);
+        // √(18 × 6.9 / π) = 6.3 mm, within the sampling's spread.
+        assert!(strip > 0.005 && strip < 0.0075, "{strip}");
+        // Nothing under the pad: the gripper file's radius.
+        let far = Point3::new(0.2, 0.0, 0.03);
+        let none = contact_patch_radius_m(&index, &surface.points, &pad, &far, &push, &tcp, 0.004);
+        assert_eq!(none, 0.004);
     }
 
     #[test]
