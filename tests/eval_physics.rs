@@ -1,11 +1,14 @@
 //! The physics judge (rapier3d-f64) on hand-built solids: a box pinched at its centre of mass
 //! holds with μ = 1 and slips with μ = 0.05; a heavy bar pinched at one end turns out of the
 //! hand where one pinched at its centre holds; the squeeze is the gripper's 70 N; air and an
-//! overlapping start fail; the mass properties are the solid's.
+//! overlapping start fail; the mass properties are the solid's; and the quasi-static judge
+//! agrees with the engine on a fixed set of grasps, a thin plate tilting against the pads
+//! among them.
 
 use keygrasp::eval::physics::{
     solid_inertia, PhysicsConfig, PhysicsJudge, PhysicsOutcome, RigidObject,
 };
+use keygrasp::eval::{Judge, JudgeConfig};
 use keygrasp::geometry::{Isometry3, Plane, Point3, TriMesh, UnitQuaternion, Vector3};
 use keygrasp::grasp::Gripper;
 use keygrasp::sim::{Part, SimObject};
@@ -65,6 +68,16 @@ fn block(min: Point3, max: Point3, density_kg_m3: f64) -> SimObject {
 /// A top-down pinch: TCP at `at`, closing along world y, approaching straight down.
 fn top_down(at: Point3) -> Isometry3 {
     let (y, z) = (Vector3::y(), -Vector3::z());
+    let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[y.cross(&z), y, z]));
+    Isometry3::from_parts(
+        Translation3::from(at.coords),
+        UnitQuaternion::from_rotation_matrix(&r),
+    )
+}
+
+/// TCP pose from its closing axis y and approach z (world), origin at `at`.
+fn tcp(at: Point3, y: Vector3, z: Vector3) -> Isometry3 {
+    let (y, z) = (y.normalize(), z.normalize());
     let r = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[y.cross(&z), y, z]));
     Isometry3::from_parts(
         Translation3::from(at.coords),
@@ -214,4 +227,54 @@ fn bad_settings_and_objects_are_errors() {
     }
     let err = RigidObject::from_sim(&inside_out).expect_err("negative mass");
     assert!(err.to_string().contains("mass"), "{err}");
+}
+
+/// A 120 × 80 × 3 mm steel plate (0.23 kg) 200 mm above the table, pinched across its 3 mm
+/// at one short edge from the side: its weight, 52 mm out, tilts it against the pads with
+/// 0.12 N·m. Flat pads carry that by pressure; a friction couple across 3 mm could not.
+fn plate_at_its_edge() -> (SimObject, Isometry3) {
+    let plate = block(
+        Point3::new(-0.008, -0.04, 0.2),
+        Point3::new(0.112, 0.04, 0.203),
+        STEEL_KG_M3,
+    );
+    (
+        plate,
+        tcp(Point3::new(0.0, 0.0, 0.2015), Vector3::z(), Vector3::x()),
+    )
+}
+
+#[test]
+fn both_judges_agree_on_a_fixed_set_of_grasps() {
+    let (block, block_pose) = steel_block();
+    let bar = steel_bar();
+    let (plate, plate_pose) = plate_at_its_edge();
+    // (name, object, pose, opening, held)
+    let cases: [(&str, &SimObject, Isometry3, f64, bool); 4] = [
+        ("block at its centre of mass", &block, block_pose, 0.06, true),
+        (
+            "heavy bar at its centre",
+            &bar,
+            top_down(Point3::new(0.0, 0.0, 0.02)),
+            0.05,
+            true,
+        ),
+        (
+            "heavy bar 170 mm out",
+            &bar,
+            top_down(Point3::new(-0.17, 0.0, 0.02)),
+            0.05,
+            false,
+        ),
+        ("thin plate at its edge", &plate, plate_pose, 0.02, true),
+    ];
+    let g = gripper();
+    for (name, object, pose, opening, held) in cases {
+        let qs = Judge::new(object, &Plane::table_z0(), &g, JudgeConfig::default())
+            .expect("judge builds")
+            .judge(&pose, opening);
+        let engine = judge(object, None).judge(&pose, opening);
+        assert_eq!(qs.holds(), held, "{name}, quasi-static: {}", qs.reason);
+        assert_eq!(engine.held(), held, "{name}, engine: {engine:?}");
+    }
 }

@@ -4,7 +4,7 @@
 use anyhow::Context;
 use indicatif::{ProgressBar, ProgressStyle};
 use keygrasp::eval::protocol::{tool_task, trial_spec, Bench, ModelKind, Trial, TABLE_CLASSES};
-use keygrasp::eval::report::{aggregate, Report, SweepRow};
+use keygrasp::eval::report::{aggregate, judge_agreement, Report, SweepRow};
 use keygrasp::geometry::Point3;
 use keygrasp::grasp::Gripper;
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
@@ -56,6 +56,13 @@ pub struct Args {
     /// Hold time of the engine's trial, seconds (the paper's is 10).
     #[arg(long, default_value_t = 10.0, requires = "physics")]
     physics_hold_s: f64,
+    /// Solver substeps of each engine step.
+    #[arg(long, default_value_t = 16, requires = "physics")]
+    physics_substeps: usize,
+    /// Friction model of the engine: `coulomb` (one cone per contact point) or `simplified`
+    /// (rapier's per-manifold friction with a twist constraint).
+    #[arg(long, default_value = "simplified", value_parser = ["coulomb", "simplified"], requires = "physics")]
+    physics_friction: String,
 }
 
 /// (class, task, variable, value × 1000) of a sweep point.
@@ -91,6 +98,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     if args.physics {
         bench.physics = Some(keygrasp::eval::physics::PhysicsConfig {
             hold_s: args.physics_hold_s,
+            solver_iterations: args.physics_substeps,
+            simplified_friction: args.physics_friction == "simplified",
             ..Default::default()
         });
     }
@@ -236,6 +245,11 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             })
             .collect(),
         trials: table.into_values().flatten().chain(hammer).collect(),
+        judges: None,
+    };
+    let report = Report {
+        judges: judge_agreement(&report.trials),
+        ..report
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
@@ -317,13 +331,17 @@ fn run_real_objects(bench: &Bench<'_>, args: &Args, started: Instant) -> anyhow:
         .zip(&by_object)
         .flat_map(|(y, trials)| rows(&y.id, &y.object.class, trials))
         .collect();
-    let text = markdown(&table, started.elapsed().as_secs_f64());
+    let judges = judge_agreement(by_object.iter().flatten());
+    let mut text = markdown(&table, started.elapsed().as_secs_f64());
+    if let Some(j) = &judges {
+        text.push_str(&j.markdown());
+    }
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     std::fs::write(args.out.join("real_objects.md"), &text)?;
     std::fs::write(
         args.out.join("real_objects.json"),
-        serde_json::to_vec_pretty(&serde_json::json!({ "rows": table, "trials": by_object }))?,
+        serde_json::to_vec_pretty(&serde_json::json!({ "rows": table, "judges": judges, "trials": by_object }))?,
     )?;
     println!("{text}");
     println!("wrote {}", args.out.display());

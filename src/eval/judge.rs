@@ -8,7 +8,8 @@
 //! leading face sweeps all the volume the finger will occupy, so the grid sees every
 //! obstacle wider than its spacing. The first ray to touch stops the finger; every ray that
 //! touches within the pad's compliance (1 mm of rubber) belongs to the contact patch, whose
-//! area sets the soft-finger patch radius and whose triangles give the touched parts.
+//! area sets the soft-finger patch radius and whose triangles give the touched parts. The
+//! contact normal is the flat pad's own unless the first touch is on the pad's rim.
 //! As the planner assumes, the coupled jaws close symmetrically and the arm's compliance
 //! re-centres the hand, so the +y finger closes first and the −y finger then closes the
 //! remaining gap; the object does not move.
@@ -27,7 +28,8 @@ use std::collections::BTreeSet;
 pub struct JudgeConfig {
     /// Coulomb friction coefficient; `None` takes the gripper file's pad coefficient.
     pub friction_coefficient: Option<f64>,
-    /// Total acceleration the grasp must resist, in g (1.5: see [`super::hold`]).
+    /// Total acceleration the grasp must resist, in g: gravity plus the peak of the lift's
+    /// acceleration (10 cm in 1 s on a minimum-jerk profile: 1.06).
     pub load_factor_g: f64,
     /// Depth of pad compliance: rays touching within this of the first belong to the patch.
     pub pad_compliance_m: f64,
@@ -39,7 +41,7 @@ impl Default for JudgeConfig {
     fn default() -> Self {
         JudgeConfig {
             friction_coefficient: None,
-            load_factor_g: 1.5,
+            load_factor_g: 1.06,
             pad_compliance_m: 0.001,
             ray_spacing_m: 0.002,
         }
@@ -93,7 +95,8 @@ impl Outcome {
 pub struct TrueContact {
     /// Patch centre, world frame, metres.
     pub point: [f64; 3],
-    /// Mean outward normal of the touched triangles.
+    /// Outward contact normal: the pad's when the first touch is inside its face, else the
+    /// mean of the touched triangles' normals.
     pub normal: [f64; 3],
     /// Part under the first ray that touched.
     pub part: String,
@@ -149,6 +152,8 @@ struct FingerHit {
     point: Point3,
     triangle: usize,
     front: bool,
+    /// The ray lies on the rim of the pad's face.
+    rim: bool,
 }
 
 impl<'a> Judge<'a> {
@@ -376,7 +381,8 @@ impl<'a> Judge<'a> {
                 let x = cx + hx * 0.98 * (2.0 * i as f64 / (nx - 1) as f64 - 1.0);
                 let z = cz + hz * 0.98 * (2.0 * k as f64 / (nz - 1) as f64 - 1.0);
                 let origin = world_from_tcp * Point3::new(x, pad_y_m, z);
-                if let Some(h) = self.cast(&origin, &dir, max_travel_m) {
+                if let Some(mut h) = self.cast(&origin, &dir, max_travel_m) {
+                    h.rim = i == 0 || k == 0 || i + 1 == nx || k + 1 == nz;
                     hits.push(h);
                 }
             }
@@ -409,9 +415,17 @@ impl<'a> Judge<'a> {
         let normal_sum = patch.iter().fold(Vector3::zeros(), |acc, h| {
             acc + self.object.mesh.triangle_normal(h.triangle)
         });
-        let normal = normal_sum
-            .try_normalize(1e-12)
-            .unwrap_or_else(|| self.object.mesh.triangle_normal(first.triangle));
+        // A flat pad whose first touch is inside its face touches where the surface is
+        // parallel to it (a smooth surface's nearest point, or a convex edge or corner): the
+        // contact normal is the pad's. Only a touch on the pad's rim (a face tilted against
+        // the pad) takes the surface's normal, averaged over the patch.
+        let normal = if first.rim {
+            normal_sum
+                .try_normalize(1e-12)
+                .unwrap_or_else(|| self.object.mesh.triangle_normal(first.triangle))
+        } else {
+            -dir
+        };
         let cell_m2 = (2.0 * hx / (nx - 1) as f64) * (2.0 * hz / (nz - 1) as f64);
         let pad_cap_m = 0.5 * self.gripper.pad.width_m.min(self.gripper.pad.height_m);
         let patch_radius_m = (n * cell_m2 / std::f64::consts::PI).sqrt().min(pad_cap_m);
@@ -439,6 +453,7 @@ impl<'a> Judge<'a> {
             point: origin + dir * hit.time_of_impact,
             triangle,
             front,
+            rim: false,
         })
     }
 

@@ -71,6 +71,9 @@ pub struct ModelTrial {
     pub model_id: Option<String>,
     /// Why the planner gave nothing, if it did.
     pub planning_failure: Option<String>,
+    /// The best grasp as judged (TCP pose and opening), if there was one: enough to replay
+    /// it in either judge on the trial's ground truth.
+    pub grasp: Option<JudgedGrasp>,
     /// The judge's verdict on the best grasp, if there was one.
     pub verdict: Option<Verdict>,
     /// True when the grasp lifts and holds: the physics engine's verdict when it ran, else
@@ -84,6 +87,15 @@ pub struct ModelTrial {
     pub suits: BTreeMap<String, bool>,
     /// Why each task's criteria failed.
     pub suit_reasons: BTreeMap<String, Vec<String>>,
+}
+
+/// The grasp a trial judged.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct JudgedGrasp {
+    /// TCP pose (y = closing axis, z = approach), world frame.
+    pub world_from_tcp: crate::geometry::Isometry3,
+    /// Opening before closing, metres.
+    pub width_m: f64,
 }
 
 /// One scene and every model's result on it.
@@ -286,6 +298,7 @@ impl Bench<'_> {
                 model: kind.label(),
                 model_id: resolved.as_ref().map(|r| r.model_id()),
                 planning_failure: None,
+                grasp: None,
                 verdict: None,
                 stable: false,
                 physics: None,
@@ -342,6 +355,10 @@ impl Bench<'_> {
                     }
                 }
                 trial.verdict = Some(verdict);
+                trial.grasp = Some(JudgedGrasp {
+                    world_from_tcp: g.world_from_tcp,
+                    width_m: g.width_m,
+                });
             }
             results.push(trial);
         }

@@ -37,6 +37,11 @@ pub struct ModelStats {
     pub stable: usize,
     /// Trials where the planner returned nothing.
     pub no_grasp: usize,
+    /// Trials whose grasp the quasi-static judge says holds (equal to `stable` when the
+    /// physics engine did not run).
+    pub quasi_static_stable: usize,
+    /// Trials whose grasp the physics engine judged.
+    pub engine_judged: usize,
     /// Stable grasps suiting each task.
     pub suits: BTreeMap<String, usize>,
     /// Failures by judge outcome (and `no_grasp`).
@@ -69,6 +74,8 @@ pub fn aggregate<'a>(trials: impl IntoIterator<Item = &'a Trial>) -> BTreeMap<St
         for m in &t.models {
             let s = out.entry(m.model.clone()).or_default();
             s.trials += 1;
+            s.quasi_static_stable += usize::from(m.verdict.as_ref().is_some_and(|v| v.holds()));
+            s.engine_judged += usize::from(m.physics.is_some());
             if m.stable {
                 s.stable += 1;
                 for (task, ok) in &m.suits {
@@ -105,6 +112,8 @@ pub struct Report {
     pub hammer: BTreeMap<String, ModelStats>,
     /// H3: (class/task, "scale"|"yaw_deg", value) → stats of the task model.
     pub sweep: Vec<SweepRow>,
+    /// The two judges compared grasp by grasp over Table I and Fig. 5, when the engine ran.
+    pub judges: Option<JudgeAgreement>,
     /// Every trial, for inspection.
     pub trials: Vec<Trial>,
 }
@@ -198,8 +207,22 @@ impl Report {
                 let _ = writeln!(md, "- {class} / {model}: {:?}", s.failures);
             }
         }
-        if let Some(agreement) = judge_agreement(&self.trials) {
+        if let Some(agreement) = &self.judges {
             md.push_str(&agreement.markdown());
+            let _ = writeln!(
+                md,
+                "\nStability by judge, % (engine / quasi-static):\n\n| class | model | engine | quasi-static |\n|---|---|---|---|"
+            );
+            for (class, models) in &self.table {
+                for (model, s) in models {
+                    let _ = writeln!(
+                        md,
+                        "| {class} | {model} | {:.1} | {:.1} |",
+                        s.stability_pct(),
+                        pct(s.quasi_static_stable, s.trials)
+                    );
+                }
+            }
         }
         let _ = writeln!(md, "\n## Fig. 5: hammer, stability only\n");
         let _ = writeln!(
@@ -300,6 +323,7 @@ mod tests {
                 model: model.into(),
                 model_id: None,
                 planning_failure: (!stable).then(|| "no grasp".to_string()),
+                grasp: None,
                 verdict: None,
                 stable,
                 physics: None,
@@ -338,6 +362,7 @@ mod tests {
             table,
             hammer: BTreeMap::new(),
             sweep: vec![],
+            judges: None,
             trials: vec![],
         };
         let short = report.shortfalls();

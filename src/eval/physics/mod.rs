@@ -27,17 +27,27 @@
 //!
 //! Physics choices (and why):
 //! - Pad friction is the gripper file's Coulomb coefficient, object on table
-//!   [`PhysicsConfig::table_friction`]; rapier's full Coulomb model (one friction cone per
-//!   contact point, no "twist" approximation), so torsion is resisted only as far as the
-//!   contact points of the pad's face spread out, as on a real flat pad.
-//! - 240 Hz steps with 8 solver substeps each: a 0.5 ms substep resolves the pad contact
+//!   [`PhysicsConfig::table_friction`]. Rapier's simplified friction model: one friction
+//!   constraint per contact manifold at its centre plus a twist constraint about its normal,
+//!   bounded by the same coefficient. Its full Coulomb model (one cone per contact point) was
+//!   tried first: with 3–10 points spread over a pad it lets the object creep in torsion
+//!   about the closing axis under a fraction of the torque the points' friction can resist
+//!   (cups, brushes and screwdrivers turned 10° within a few seconds of hold with torsion
+//!   loads of a few N·mm), so it failed grasps that a real pad holds.
+//! - 240 Hz steps with 16 solver substeps each: a 0.26 ms substep resolves the pad contact
 //!   (below), a falling object moves < 0.2 mm per step, and 11–12 s of simulated time cost
 //!   about 2800 steps.
+//! - The jaws are coupled once the object is released: the Panda's two fingers ride one
+//!   mechanism, so their midpoint is held where it was (a stiff damped spring) while the
+//!   squeeze stays the rated force, and slip is measured relative to the pads. Two fingers
+//!   pushed independently, with the object between them, float along the closing axis as one
+//!   body: the first version let any load along that axis carry all three away, and failed
+//!   almost every grasp as a 10 mm "slip".
 //! - Contacts are rapier's soft constraints; their natural frequency is set so that a pad
 //!   (0.1 kg of moving finger) sinks about 0.3–0.8 mm under 70 N, of the order of the rubber
 //!   pad's compliance the quasi-static judge uses (1 mm). The allowed penetration is 0.1 mm.
 //! - Gravity is 1 g: the dynamics (lift acceleration included) are simulated, not a load
-//!   factor. This is the main modelling difference from the quasi-static judge (1.5 g).
+//!   factor; the quasi-static judge's load factor is this lift's peak (1.06 g).
 //!
 //! Departures from the paper: a simulated robot, rigid bodies (a pad is a box, the object
 //! its convex pieces), the object does not move while the fingers close.
@@ -75,6 +85,9 @@ pub struct PhysicsConfig {
     pub timestep_s: f64,
     /// Solver substeps per step.
     pub solver_iterations: usize,
+    /// Rapier's simplified friction (one friction constraint per manifold plus a twist
+    /// constraint about its normal) instead of one Coulomb cone per contact point.
+    pub simplified_friction: bool,
     /// Natural frequency of the contact constraints, Hz (sets the pad's sinking).
     pub contact_frequency_hz: f64,
     /// Moving mass of each finger, kg.
@@ -104,7 +117,8 @@ impl Default for PhysicsConfig {
             friction_coefficient: None,
             table_friction: 0.5,
             timestep_s: 1.0 / 240.0,
-            solver_iterations: 8,
+            solver_iterations: 16,
+            simplified_friction: true,
             contact_frequency_hz: 150.0,
             finger_mass_kg: 0.1,
             closing_speed_m_s: 0.05,
@@ -197,6 +211,11 @@ pub struct PhysicsVerdict {
     pub max_turn_rad: f64,
     /// Normal force of each finger (+y first) on the object when it was released, newtons.
     pub squeeze_n: [f64; 2],
+    /// Contact points the engine keeps between each finger and the object at release.
+    pub contact_points: [usize; 2],
+    /// Axis of the object's turn relative to the hand at the verdict, TCP frame (y is the
+    /// closing axis: a turn about y is torsion at the pads); zero if it did not turn.
+    pub turn_axis_tcp: [f64; 3],
     /// Simulated time until the verdict, seconds.
     pub simulated_s: f64,
     /// Engine steps taken.

@@ -17,6 +17,11 @@ const TABLE_HALF_SIZE_M: f64 = 2.0;
 const LENGTH_UNIT: f64 = 0.1;
 /// Time allowed after the fingers should have met, for a closing to end, seconds.
 const CLOSING_SLACK_S: f64 = 0.5;
+/// Stiffness of the jaws' coupling (per finger), N/m: 1 N along the closing axis moves the
+/// pair 0.5 mm, and an explicit spring on a 0.1 kg finger is stable at 240 Hz far above it.
+const JAW_COUPLING_N_M: f64 = 1000.0;
+/// Damping of the jaws' coupling (per finger), N·s/m: about critical for the two fingers.
+const JAW_COUPLING_DAMPING_N_S_M: f64 = 20.0;
 /// A centre of mass more than this far from where it started in the hand has left it.
 const DROPPED_SLIP_M: f64 = 0.05;
 
@@ -101,7 +106,19 @@ impl World {
         object: RigidBodyHandle,
         axis: &Vector3,
     ) -> (bool, f64) {
+        let (touching, force_n, _) = self.finger_contact_points(finger, object, axis);
+        (touching, force_n)
+    }
+
+    /// [`World::finger_contact`] and the number of contact points the solver uses.
+    fn finger_contact_points(
+        &self,
+        finger: &Finger,
+        object: RigidBodyHandle,
+        axis: &Vector3,
+    ) -> (bool, f64, usize) {
         let mut touching = false;
+        let mut points = 0;
         let mut impulse = Vector3::zeros();
         for &c in &finger.colliders {
             for pair in self.narrow_phase.contact_pairs_with(c) {
@@ -116,6 +133,11 @@ impl World {
                 if self.colliders.get(other).and_then(|o| o.parent()) == Some(object) {
                     touching = true;
                     impulse += pair.total_impulse();
+                    points += pair
+                        .manifolds
+                        .iter()
+                        .map(|m| m.data.solver_contacts.len())
+                        .sum::<usize>();
                 }
             }
         }
@@ -125,6 +147,7 @@ impl World {
         (
             touching,
             impulse.dot(axis).abs() / self.params.dt * n / (n + 1.0),
+            points,
         )
     }
 }
@@ -187,6 +210,8 @@ pub(super) fn simulate(
         max_slip_m: 0.0,
         max_turn_rad: 0.0,
         squeeze_n: [0.0; 2],
+        contact_points: [0; 2],
+        turn_axis_tcp: [0.0; 3],
         simulated_s: 0.0,
         steps: 0,
     };
@@ -238,7 +263,11 @@ pub(super) fn simulate(
         dt: config.timestep_s,
         num_solver_iterations: config.solver_iterations,
         length_unit: LENGTH_UNIT,
-        friction_model: FrictionModel::Coulomb,
+        friction_model: if config.simplified_friction {
+            FrictionModel::Simplified
+        } else {
+            FrictionModel::Coulomb
+        },
         contact_softness: SpringCoefficients {
             natural_frequency: config.contact_frequency_hz,
             ..SpringCoefficients::contact_defaults()
@@ -345,14 +374,36 @@ pub(super) fn simulate(
     let closing_axis = Vector3::y();
     let dt = config.timestep_s;
     // Until it touches, a finger moves at the closing speed; from its first touch on it is
-    // pushed with the gripper's force and nothing else, so the squeeze is exactly that force.
+    // pushed with the gripper's force, so the squeeze is exactly that force. Once the object
+    // is released, the jaws are also coupled: the Panda's fingers ride one mechanism and move
+    // symmetrically, so the midpoint between them is held (a stiff damped spring to where it
+    // was at release) while the squeeze stays free. Without it, two independently pushed
+    // fingers and the object between them float together along the closing axis, and any
+    // small load along it carries them away.
     let mut pushing = [false; 2];
-    let drive = |w: &mut World, pushing: &[bool; 2]| {
+    let jaw_midpoint = |w: &World| -> (f64, f64) {
+        let (mut y, mut v) = (0.0, 0.0);
+        for f in &fingers {
+            if let Some(b) = w.bodies.get(f.body) {
+                y += b.translation().y / 2.0;
+                v += b.linvel().y / 2.0;
+            }
+        }
+        (y, v)
+    };
+    let drive = |w: &mut World, pushing: &[bool; 2], centre_y_m: Option<f64>| {
+        let centring_n = centre_y_m.map_or(0.0, |c| {
+            let (y, v) = jaw_midpoint(w);
+            -JAW_COUPLING_N_M * (y - c) - JAW_COUPLING_DAMPING_N_S_M * v
+        });
         for (f, &push) in fingers.iter().zip(pushing) {
             if let Some(b) = w.bodies.get_mut(f.body) {
                 b.reset_forces(true);
                 if push {
-                    b.add_force(-Vector3::y() * (f.side * gripper.max_force_n), true);
+                    b.add_force(
+                        Vector3::y() * (centring_n - f.side * gripper.max_force_n),
+                        true,
+                    );
                 } else {
                     b.set_linvel(-Vector3::y() * (f.side * config.closing_speed_m_s), true);
                 }
@@ -365,7 +416,7 @@ pub(super) fn simulate(
     let mut both_since: Option<f64> = None;
     let mut t = 0.0;
     loop {
-        drive(&mut w, &pushing);
+        drive(&mut w, &pushing, None);
         w.step();
         verdict.steps += 1;
         t += dt;
@@ -385,6 +436,10 @@ pub(super) fn simulate(
             let since = *both_since.get_or_insert(t);
             if t - since >= config.settle_s {
                 verdict.squeeze_n = [touch[0].1, touch[1].1];
+                for (k, f) in fingers.iter().enumerate() {
+                    verdict.contact_points[k] =
+                        w.finger_contact_points(f, object_body, &closing_axis).2;
+                }
                 break;
             }
         } else {
@@ -421,6 +476,9 @@ pub(super) fn simulate(
     // Slip is measured where the hand holds: the object's point that started at the TCP,
     // midway between the pads (the centre of mass would mix in the turn, times its lever).
     let held_point_in_object = object0.inverse() * nalgebra::Point3::origin();
+    // Slip is relative to the pads: the jaws' common motion along the closing axis (the
+    // coupling's give) moves the object with them and is not slip.
+    let jaws0_y_m = jaw_midpoint(&w).0;
     let lift_steps = (config.lift_s / dt).ceil() as usize;
     let hold_steps = (config.hold_s / dt).ceil() as usize;
     for k in 1..=lift_steps + hold_steps {
@@ -438,15 +496,20 @@ pub(super) fn simulate(
                 tcp_from_slab.rotation,
             ));
         }
-        drive(&mut w, &[true, true]);
+        drive(&mut w, &[true, true], Some(jaws0_y_m));
         w.step();
         verdict.steps += 1;
         t += dt;
         let Some(object_now) = pose_of(&w, object_body) else {
             return finish(verdict, PhysicsOutcome::Unstable, "a body vanished".into());
         };
-        let slip_m = (object_now * held_point_in_object).coords.norm();
-        let turn_rad = (object0.rotation.inverse() * object_now.rotation).angle();
+        let jaws_shift = Vector3::y() * (jaw_midpoint(&w).0 - jaws0_y_m);
+        let slip_m = ((object_now * held_point_in_object).coords - jaws_shift).norm();
+        let turn = object_now.rotation * object0.rotation.inverse();
+        let turn_rad = turn.angle();
+        if let Some(axis) = turn.axis() {
+            verdict.turn_axis_tcp = axis.into_inner().into();
+        }
         verdict.simulated_s = t;
         if !(slip_m.is_finite() && turn_rad.is_finite()) {
             return finish(
@@ -467,12 +530,15 @@ pub(super) fn simulate(
             let touched = fingers
                 .iter()
                 .any(|f| w.finger_contact(f, object_body, &closing_axis).0);
+            let [ax, ay, az] = verdict.turn_axis_tcp;
             let numbers = format!(
-                "{:.1} mm and {:.1}° after {since_release_s:.2} s ({phase}); squeeze {:.0} / {:.0} N",
+                "{:.1} mm and {:.1}° (about TCP [{ax:.2}, {ay:.2}, {az:.2}]) after {since_release_s:.2} s ({phase}); squeeze {:.0} / {:.0} N on {} / {} contact points",
                 slip_m * 1e3,
                 turn_rad.to_degrees(),
                 verdict.squeeze_n[0],
-                verdict.squeeze_n[1]
+                verdict.squeeze_n[1],
+                verdict.contact_points[0],
+                verdict.contact_points[1]
             );
             let (outcome, what) = if !touched || slip_m > DROPPED_SLIP_M {
                 (PhysicsOutcome::Dropped, "the object left the hand")
