@@ -251,7 +251,13 @@ fn both_judges_agree_on_a_fixed_set_of_grasps() {
     let (plate, plate_pose) = plate_at_its_edge();
     // (name, object, pose, opening, held)
     let cases: [(&str, &SimObject, Isometry3, f64, bool); 4] = [
-        ("block at its centre of mass", &block, block_pose, 0.06, true),
+        (
+            "block at its centre of mass",
+            &block,
+            block_pose,
+            0.06,
+            true,
+        ),
         (
             "heavy bar at its centre",
             &bar,

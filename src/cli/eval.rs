@@ -341,7 +341,9 @@ fn run_real_objects(bench: &Bench<'_>, args: &Args, started: Instant) -> anyhow:
     std::fs::write(args.out.join("real_objects.md"), &text)?;
     std::fs::write(
         args.out.join("real_objects.json"),
-        serde_json::to_vec_pretty(&serde_json::json!({ "rows": table, "judges": judges, "trials": by_object }))?,
+        serde_json::to_vec_pretty(
+            &serde_json::json!({ "rows": table, "judges": judges, "trials": by_object }),
+        )?,
     )?;
     println!("{text}");
     println!("wrote {}", args.out.display());
