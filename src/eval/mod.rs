@@ -12,10 +12,10 @@
 //!   out like Table I with the paper's figures beside ours.
 //! - [`real_objects`]: the same protocol on real scanned objects (`sim::ycb`).
 //!
-//! Departures from the paper: no physical robot, so no dynamics — the lift is a load factor
-//! on gravity (1.06 g, the peak of the lift the engine simulates) and the contacts are rigid except for a 1 mm pad compliance; task
-//! suitability is decided from part labels and a 5 mm hand footprint margin rather than by
-//! eye. A trial whose planner returns no grasp counts as a failure (unstable, unsuitable).
+//! Departures from the paper: no physical robot. The quasi-static judge has no dynamics: the
+//! lift is a load factor on gravity (1.06 g, the peak of the lift the engine simulates) and
+//! the contacts are rigid except for a 1 mm pad compliance. Task suitability is decided from
+//! part labels and a 5 mm hand footprint margin rather than by eye. A trial whose planner returns no grasp counts as a failure (unstable, unsuitable).
 
 pub mod agreement;
 pub mod hold;
