@@ -2,14 +2,13 @@
 //! sampled point cloud on it with, per point, the outward normal (a weighted fit of the field
 //! around the point, see `normals.rs`; the trilinear gradient, then the face, where the fit
 //! has too few voxels), the uncertainty `c_i` (√ of the trilinearly interpolated fused variance) and the
-//! surface variation `u_i` (eq. 4) of its k nearest neighbours.
+//! surface variation `u_i` (eq. 4) of its k nearest neighbours (`variation.rs`).
 
 use super::grid::PsdfGrid;
 use super::marching::march;
 use super::space::SpaceMap;
+use super::variation::surface_variation_sampled;
 use super::FusionError;
-use crate::geometry::neighbours::PointIndex;
-use crate::geometry::variation::surface_variation;
 use crate::geometry::{Point3, Surface, TriMesh, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
@@ -112,8 +111,7 @@ impl PsdfGrid {
             })
             .collect();
         let points: Vec<Point3> = per_point.iter().map(|s| s.0).collect();
-        let index = PointIndex::new(&points);
-        let variation = surface_variation(&points, &index, config.variation_k);
+        let variation = surface_variation_sampled(&points, config.variation_k, spacing);
         let surface = Surface::observed(
             points,
             per_point.iter().map(|s| s.1).collect(),

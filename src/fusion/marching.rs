@@ -6,6 +6,7 @@
 //! produce faces.
 
 use super::grid::{local_index, Block, BlockKey, KeyBuild, PsdfGrid, Voxel, BLOCK_SIDE};
+use super::grid::{SIGN_NEGATIVE, SIGN_POSITIVE};
 use super::mc_table::{cases, corner_offset, edges, CaseVertex};
 use crate::geometry::Point3;
 use rayon::prelude::*;
@@ -31,8 +32,10 @@ struct BlockOutput {
 pub(crate) fn march(grid: &PsdfGrid) -> RawMesh {
     let keys = grid.sorted_keys();
     let voxel_m = grid.config().voxel_size_m;
+    let signs = grid.block_signs();
     let outputs: Vec<BlockOutput> = keys
         .par_iter()
+        .filter(|key| crosses_zero(grid, &signs, key))
         .map(|key| march_block(grid, key, voxel_m))
         .collect();
     // Sequential merge in sorted block order: vertex numbering is deterministic.
@@ -63,6 +66,20 @@ pub(crate) fn march(grid: &PsdfGrid) -> RawMesh {
     mesh
 }
 
+/// Whether the cells of block `key`, whose corners lie in its 2×2×2 block neighbourhood,
+/// can cross the surface: both signs must occur among the neighbourhood's observed voxels
+/// (most blocks of the band hold only one).
+fn crosses_zero(grid: &PsdfGrid, signs: &[u8], key: &BlockKey) -> bool {
+    let mut seen = 0u8;
+    for c in 0..8 {
+        let o = corner_offset(c);
+        if let Some(slot) = grid.slot(&[key[0] + o[0], key[1] + o[1], key[2] + o[2]]) {
+            seen |= signs[slot];
+        }
+    }
+    seen == SIGN_NEGATIVE | SIGN_POSITIVE
+}
+
 fn march_block(grid: &PsdfGrid, key: &BlockKey, voxel_m: f64) -> BlockOutput {
     // neighbourhood[dx + 2dy + 4dz] = block at key + (dx, dy, dz).
     let neighbourhood: [Option<&Block>; 8] = std::array::from_fn(|c| {
@@ -73,18 +90,6 @@ fn march_block(grid: &PsdfGrid, key: &BlockKey, voxel_m: f64) -> BlockOutput {
         vertices: Vec::new(),
         triangles: Vec::new(),
     };
-    // Every cell's corners lie in these eight blocks: without both signs among their
-    // observed voxels no cell can cross the surface (most blocks of the band are like that).
-    let (mut negative, mut positive) = (false, false);
-    for block in neighbourhood.iter().flatten() {
-        for v in block.voxels.iter().filter(|v| v.count > 0) {
-            negative |= v.mean_m < 0.0;
-            positive |= v.mean_m >= 0.0;
-        }
-    }
-    if !(negative && positive) {
-        return out;
-    }
     let fetch = |x: i32, y: i32, z: i32| -> Option<&Voxel> {
         // x, y, z in 0..=8 relative to this block.
         let (bx, by, bz) = (x / BLOCK_SIDE, y / BLOCK_SIDE, z / BLOCK_SIDE);

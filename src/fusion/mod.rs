@@ -26,12 +26,17 @@
 mod budget;
 mod extract;
 mod grid;
+mod integrate;
+mod keyset;
 mod marching;
 mod mc_table;
 pub mod metrics;
 mod normals;
 mod pixels;
+mod seed;
 mod space;
+mod updater;
+mod variation;
 
 pub use extract::{ExtractConfig, Extraction};
 pub use grid::{IntegrationStats, PsdfGrid, BLOCK_SIDE};

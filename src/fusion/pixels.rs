@@ -43,6 +43,8 @@ pub(crate) struct PixelMeasurements {
     /// Object pixels with a depth in range that have too few object neighbours for a
     /// normal (isolated specks).
     pub dropped: usize,
+    /// Image rows `[first, last + 1)` that hold a usable pixel (`[0, 0)` for none).
+    pub rows: [usize; 2],
 }
 
 /// Summed-area tables of the back-projected usable points over a pixel rectangle.
@@ -115,6 +117,7 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
             used: 0,
             grazing: 0,
             dropped: 0,
+            rows: [0, 0],
         };
     };
     // Back-projected points of the bounding box only: the object covers a small part of
@@ -197,6 +200,7 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
         used,
         grazing,
         dropped,
+        rows: [bbox[1], bbox[3] + 1],
     }
 }
 
