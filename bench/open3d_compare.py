@@ -210,7 +210,17 @@ def main():
     parser.add_argument("--profile", choices=["release", "dev"], default="release")
     parser.add_argument("--binary", type=Path,
                         help="use this keygrasp binary instead of building one")
+    parser.add_argument("--threads", type=int,
+                        help="threads for every system (OMP_NUM_THREADS, RAYON_NUM_THREADS); "
+                             "1 compares work per core, which a loaded machine distorts least")
     args = parser.parse_args()
+    if args.threads is not None:
+        if args.threads < 1:
+            parser.error("--threads must be at least 1")
+        # Before Open3D is imported (its OpenMP reads the variable once) and inherited by
+        # the keygrasp subprocesses (rayon reads its own).
+        os.environ["OMP_NUM_THREADS"] = str(args.threads)
+        os.environ["RAYON_NUM_THREADS"] = str(args.threads)
     if args.runs < 5:
         parser.error("--runs must be at least 5 (the figures are medians)")
     ensure_environment()
@@ -247,7 +257,7 @@ def main():
     print(f"capture {capture}: {len(frames)} frames, voxel {args.voxel_mm} mm, "
           f"truncation {trunc_mm} mm, median of {args.runs} alternating rounds, keygrasp "
           f"{args.binary or args.profile + ' build'}, Open3D {o3d.__version__}, "
-          f"{os.cpu_count()} cores")
+          f"{os.cpu_count()} cores, threads {args.threads or 'default'}")
     print("load average (1 min) before and after each round: "
           + " ".join(f"{l:.2f}" for l in loads))
     print(f"{'':38}{'keygrasp':>10}{'legacy':>10}{'ratio':>8}{'tensor':>10}{'ratio':>8}")

@@ -111,7 +111,7 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
         mask.is_none_or(|m| m[i]) && d.is_finite() && d >= min_d && d <= max_d
     };
     let mut variance_m2 = vec![f32::NAN; width * height];
-    let Some(bbox) = bounding_box(&usable, width, height) else {
+    let Some(bbox) = bounding_box(&usable, mask.map(|m| m.as_slice()), width, height) else {
         return PixelMeasurements {
             variance_m2,
             used: 0,
@@ -204,9 +204,12 @@ pub(crate) fn measure(frame: &Frame, config: &FusionConfig) -> PixelMeasurements
     }
 }
 
-/// `[x0, y0, x1, y1]` (inclusive) of the usable pixels.
+/// `[x0, y0, x1, y1]` (inclusive) of the usable pixels. With a mask, each row's search
+/// starts at its first and last object pixel (a plain byte scan): the object covers a small
+/// part of the frame, and testing the depth of every background pixel would dominate.
 fn bounding_box(
     usable: &(impl Fn(usize) -> bool + Sync),
+    mask: Option<&[bool]>,
     width: usize,
     height: usize,
 ) -> Option<[usize; 4]> {
@@ -214,8 +217,15 @@ fn bounding_box(
         .into_par_iter()
         .map(|y| {
             let row = y * width;
-            let first = (0..width).find(|&x| usable(row + x))?;
-            let last = (0..width).rev().find(|&x| usable(row + x))?;
+            let (lo, hi) = match mask {
+                Some(m) => {
+                    let r = m.get(row..row + width)?;
+                    (r.iter().position(|&b| b)?, r.iter().rposition(|&b| b)?)
+                }
+                None => (0, width.checked_sub(1)?),
+            };
+            let first = (lo..=hi).find(|&x| usable(row + x))?;
+            let last = (first..=hi).rev().find(|&x| usable(row + x))?;
             Some((first, last))
         })
         .collect();
