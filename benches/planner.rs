@@ -6,11 +6,13 @@
 //! The fused cup is timed twice: with the surface indexed in every call (`plan`, a first
 //! plan), and on a `PlanningScene` indexed once (`plan_in_scene`, what a session's later
 //! plans and the evaluation's other models pay). The volume columns of P4's mass estimate,
-//! part of the indexing, are timed on their own.
+//! part of the indexing, are timed on their own. The indexed fused cup is timed both ways
+//! the planner closes: on the table walls (a scene without a space map) and against the
+//! fused grid's unknown space (`PlanningScene::set_space`, what a session plans on).
 
 use criterion::{criterion_group, criterion_main, Criterion};
 use keygrasp::eval::protocol::eval_render_config;
-use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig};
+use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig, SpaceMap};
 use keygrasp::geometry::{Plane, Surface, TriMesh};
 use keygrasp::grasp::analytic::{cylinder_on_table, sampled_surface};
 use keygrasp::grasp::{
@@ -81,7 +83,7 @@ fn bench_plan(c: &mut Criterion) {
         .map(|out| out.grasps.len())
         .unwrap_or(0)
     };
-    if let Some((surface, mesh, scores)) = fused_cup() {
+    if let Some((surface, mesh, scores, space)) = fused_cup() {
         c.bench_function("plan_fused_cup_handover", |b| {
             b.iter(|| run(&surface, &mesh, &scores))
         });
@@ -110,14 +112,41 @@ fn bench_plan(c: &mut Criterion) {
                 })
             });
         }
+        // The same against the fused grid's unknown space instead of the table walls.
+        let config = PlannerConfig {
+            close_against_unknown: true,
+            ..config.clone()
+        };
+        if let Ok(mut scene) = PlanningScene::new(&surface, &mesh, &table) {
+            if scene.set_space(&surface, space, None).is_ok() {
+                let planned =
+                    plan_in_scene(&scene, &surface, Some(&scores), &gripper, &reach, &config);
+                if let Ok(out) = &planned {
+                    eprintln!(
+                        "fused cup, unknown space: {} grasps, dropped {:?}, stages {:?}",
+                        out.grasps.len(),
+                        out.dropped,
+                        out.timings_ms
+                    );
+                }
+                c.bench_function("plan_in_scene_fused_cup_handover_unknown_space", |b| {
+                    b.iter(|| {
+                        plan_in_scene(&scene, &surface, Some(&scores), &gripper, &reach, &config)
+                            .map(|out| out.grasps.len())
+                            .unwrap_or(0)
+                    })
+                });
+            }
+        }
     }
     c.bench_function("plan_135_candidates_plus_optimisation", |b| {
         b.iter(|| run(&surface, &mesh, &scores))
     });
 }
 
-/// Surface, mesh and cup/handover scores of cup instance 1 fused from the evaluation's views.
-fn fused_cup() -> Option<(Surface, TriMesh, Vec<f64>)> {
+/// Surface, mesh, cup/handover scores and space map of cup instance 1 fused from the
+/// evaluation's views.
+fn fused_cup() -> Option<(Surface, TriMesh, Vec<f64>, SpaceMap)> {
     let spec = SceneSpec {
         class: "cup".into(),
         instance: 1,
@@ -138,7 +167,12 @@ fn fused_cup() -> Option<(Surface, TriMesh, Vec<f64>)> {
     let scores = model
         .score(&extraction.surface.points, &scene.object.keypoints)
         .ok()?;
-    Some((extraction.surface, extraction.mesh, scores))
+    Some((
+        extraction.surface,
+        extraction.mesh,
+        scores,
+        extraction.space,
+    ))
 }
 
 criterion_group!(benches, bench_plan);

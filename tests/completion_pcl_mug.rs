@@ -308,8 +308,17 @@ fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, 
         gripper.flange_from_tcp().unwrap(),
     )
     .with_table(Some(table));
-    let mesh = perception.mesh_with_completion();
-    let scene = PlanningScene::new(&perception.extraction.surface, &mesh, &table).unwrap();
+    // As a session builds it: the observed mesh, the completed one, and the view's unknown
+    // space.
+    let extraction = &perception.extraction;
+    let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table).unwrap();
+    scene
+        .set_space(
+            &extraction.surface,
+            extraction.space.clone(),
+            perception.completion.as_ref().map(|c| &c.mesh),
+        )
+        .unwrap();
     let registry = ModelRegistry::load(&store).unwrap();
     let model = registry.resolve(&class.name, task).unwrap();
     let report = plan(
@@ -319,7 +328,10 @@ fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, 
         &scene,
         &gripper,
         &reach,
-        &PlannerConfig::default(),
+        &PlannerConfig {
+            close_against_unknown: true,
+            ..PlannerConfig::default()
+        },
     )
     .unwrap();
     let best = report.output.grasps.first();
@@ -338,7 +350,7 @@ fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, 
 const OFF_BODY_M: f64 = 0.01;
 
 #[test]
-#[ignore = "planner: on the completed single view every pour candidate is dropped (no_contact 126, too_wide 9 of 135); closing against completed surface is the planner's issue"]
+#[ignore = "planner: closing on the completed mesh against unknown space, every pour candidate is dropped (no_contact 135 of 135)"]
 fn pouring_from_one_real_view_grasps_the_handle() {
     let Some((report, axis)) = plan_on_the_mug("pour") else {
         return;
@@ -355,7 +367,7 @@ fn pouring_from_one_real_view_grasps_the_handle() {
 }
 
 #[test]
-#[ignore = "planner: on the completed single view every handover candidate is dropped (no_contact 63, object_collision 28, friction_cone 20, too_wide 18, unobserved_contact 6 of 135); closing against completed surface is the planner's issue"]
+#[ignore = "planner: closing on the completed mesh against unknown space, every handover candidate is dropped (no_contact 120, unobserved_contact 12, too_wide 3 of 135)"]
 fn a_handover_from_one_real_view_grasps_the_body() {
     let Some((report, axis)) = plan_on_the_mug("handover") else {
         return;

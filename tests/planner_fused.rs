@@ -42,7 +42,7 @@ fn trials(class: &str, model: ModelKind, seed: u64, n: usize, tasks: &[&str]) ->
 }
 
 #[test]
-#[ignore = "regressed on the merged main: with fitted normals and grazing pixels in fusion, 1 of 3 held (README, Known problems)"]
+#[ignore = "with the pad's mean normal 2 of 3 hold (was 1 of 3), but scene 1 is an honest refusal: p4_cannot_hold 72, friction_cone 41 of 135 (README, Known problems)"]
 fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     let mut stable = 0;
     for trial in trials(
@@ -106,7 +106,7 @@ fn touches(parts: &[String], part: &str) -> bool {
 }
 
 #[test]
-#[ignore = "regressed on the merged main: the baseline's grasp lands on the shaft in one of 3 scenes (README, Known problems)"]
+#[ignore = "the baseline's best grasp on scene 1 is on the shaft (P1 0.98, P2 0.72 beat the handle's), with or without the pad's mean normal (README, Known problems)"]
 fn screwdriver_handover_takes_the_shaft_and_the_baseline_the_handle() {
     let handover = ModelKind::Task("handover".into());
     for parts in planned(landing_parts("screwdriver", handover, 12)) {
@@ -143,5 +143,81 @@ fn cup_pour_grasps_touch_the_handle() {
     );
     for parts in found {
         assert!(touches(&parts, "handle"), "pour grasp on {parts:?}");
+    }
+}
+
+/// Not a check: prints, per fused screwdriver scene, the drop counts, the best grasp's
+/// planned contacts and normals, and the judge's true contacts (to find why grasps slip).
+#[test]
+#[ignore = "diagnostic print-out"]
+fn probe_screwdriver() {
+    use keygrasp::pipeline::PlanRequest;
+    let store = ModelStore::open(Path::new(&format!("{ROOT}/models"))).unwrap();
+    let registry = ModelRegistry::load(&store).unwrap();
+    let (gripper, reach) = panda_common::panda();
+    let bench = Bench::new(&registry, &gripper, &reach);
+    for (seed, task, unknown) in [
+        (11, Some("tool_use"), true),
+        (12, None, true),
+        (12, Some("handover"), true),
+        (11, Some("tool_use"), false),
+        (12, None, false),
+        (12, Some("handover"), false),
+    ] {
+        for index in 0..3 {
+            let spec = trial_spec("screwdriver", index, seed, 1.0);
+            let mut perceived = bench.perceive(&spec).unwrap();
+            let model = task.map(|t| registry.resolve("screwdriver", t).unwrap());
+            let request = PlanRequest {
+                model: model
+                    .as_ref()
+                    .map(|m| m as &dyn keygrasp::pipeline::plan::TaskScorer),
+                gripper: &gripper,
+                reach: &reach,
+                config: keygrasp::grasp::PlannerConfig {
+                    baseline: task.is_none(),
+                    close_against_unknown: unknown,
+                    seed: spec.seed,
+                    ..Default::default()
+                },
+            };
+            let report = perceived.session.plan(&request).unwrap().report;
+            println!(
+                "== {task:?} unknown space {unknown} index {index}: dropped {:?} candidates {:.1} ms total {:.1} ms",
+                report.output.dropped,
+                report.output.timings_ms.get("candidates").copied().unwrap_or(f64::NAN),
+                report.output.timings_ms.get("total").copied().unwrap_or(f64::NAN)
+            );
+            let table = keygrasp::geometry::Plane::table_z0();
+            let judge = keygrasp::eval::judge::Judge::new(
+                &perceived.scene.object,
+                &table,
+                &gripper,
+                Default::default(),
+            )
+            .unwrap();
+            for g in report.output.grasps.iter().take(3) {
+                let v = judge.judge(&g.world_from_tcp, g.width_m);
+                println!(
+                    "  score {:?} width {:.1} mm -> {:?} {}",
+                    g.score,
+                    g.width_m * 1e3,
+                    v.outcome,
+                    v.reason
+                );
+                for (c, t) in g.contacts.iter().zip(&v.contacts) {
+                    let tn = keygrasp::geometry::Vector3::from(t.normal);
+                    println!(
+                        "    planned {:?} n {:?} | true {:?} n {:?} part {} | normal error {:.1} deg",
+                        c.point.coords.map(|x| (x * 1e3).round()).as_slice(),
+                        c.normal.map(|x| (x * 100.0).round() / 100.0).as_slice(),
+                        t.point.map(|x| (x * 1e3).round()),
+                        t.normal.map(|x| (x * 100.0).round() / 100.0),
+                        t.part,
+                        c.normal.angle(&tn).to_degrees()
+                    );
+                }
+            }
+        }
     }
 }

@@ -5,6 +5,7 @@
 
 use super::gripper::Gripper;
 use super::support::ClosingMesh;
+use super::unknown::UnknownProbe;
 use crate::geometry::{Isometry3, Point3, Vector3};
 use nalgebra::Translation3;
 use parry3d_f64::query::Ray;
@@ -57,11 +58,11 @@ pub(crate) fn first_front_hit_width(
     let start = point - y * travel_m;
     // Cast past `point` so that a pad starting inside the object (object wider than the
     // travel) is recognised: it meets the surface at `point` from behind.
-    match first_hit(mesh, &start, y, travel_m + MIN_CONTACT_GAP_M) {
+    match first_hit(mesh, false, &start, y, travel_m + MIN_CONTACT_GAP_M) {
         Some(Hit {
             toi_m, front: true, ..
         }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => Ok(travel_m - toi_m),
-        Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, &start, y)),
+        Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, false, &start, y)),
         _ => Err(CloseFailure::NoContact),
     }
 }
@@ -74,8 +75,13 @@ const INSIDE_PROBE_M: f64 = 0.5;
 /// also leaves through a surface from behind, `origin` is inside the object: the object is
 /// wider than the travel. Otherwise the mesh is open there (an unobserved side) and the pad
 /// simply found no contact.
-fn inside_or_open(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3) -> CloseFailure {
-    match first_hit(mesh, origin, &-dir, INSIDE_PROBE_M) {
+fn inside_or_open(
+    mesh: &ClosingMesh,
+    known_space: bool,
+    origin: &Point3,
+    dir: &Vector3,
+) -> CloseFailure {
+    match first_hit(mesh, known_space, origin, &-dir, INSIDE_PROBE_M) {
         Some(Hit { front: false, .. }) => CloseFailure::TooWide,
         _ => CloseFailure::NoContact,
     }
@@ -86,18 +92,27 @@ struct Hit {
     toi_m: f64,
     /// Outward normal of the triangle hit.
     normal: Vector3,
-    /// True when the ray met a wall of the table completion, not the observed mesh.
+    /// True when the ray met a wall of the table completion or possibly-solid unknown
+    /// space, not a surface that was observed or completed.
     on_wall: bool,
     /// True when the ray met the outside of the surface (triangle normal against the ray).
     front: bool,
 }
 
-fn first_hit(mesh: &ClosingMesh, origin: &Point3, dir: &Vector3, max_m: f64) -> Option<Hit> {
+/// The first surface the ray meets among `mesh`'s closing parts (see
+/// `ClosingMesh::closing_parts` for `known_space`).
+fn first_hit(
+    mesh: &ClosingMesh,
+    known_space: bool,
+    origin: &Point3,
+    dir: &Vector3,
+    max_m: f64,
+) -> Option<Hit> {
     if max_m <= 0.0 {
         return None;
     }
     let ray = Ray::new(*origin, *dir);
-    mesh.parts()
+    mesh.closing_parts(known_space)
         .filter_map(|(part, on_wall)| {
             let (triangle, hit) =
                 CompositeShapeRef(part).cast_local_ray_and_get_normal(&ray, max_m, false)?;
@@ -128,6 +143,7 @@ const PAD_COMPLIANCE_M: f64 = 0.001;
 /// on the table completion alone is the contact unobserved.
 fn pad_hit(
     mesh: &ClosingMesh,
+    unknown: Option<&UnknownProbe<'_>>,
     world_from_tcp: &Isometry3,
     pad_y_m: f64,
     dir_tcp: &Vector3,
@@ -135,6 +151,7 @@ fn pad_hit(
     rays: &[(f64, f64)],
 ) -> Result<(f64, Point3, bool, Vector3), CloseFailure> {
     let dir = world_from_tcp.rotation * dir_tcp;
+    let known_space = unknown.is_some();
     // A ray touching later than the earliest touch so far plus the compliance can neither
     // stop the finger nor join its patch, so each ray is cast only that far: the same
     // answer as casting every ray its whole travel, for less BVH traversal.
@@ -142,7 +159,18 @@ fn pad_hit(
     let mut hits: Vec<(Point3, Hit)> = Vec::with_capacity(rays.len());
     for &(dx, dz) in rays {
         let origin = world_from_tcp * Point3::new(dx, pad_y_m, dz);
-        if let Some(hit) = first_hit(mesh, &origin, &dir, limit_m) {
+        let surface = first_hit(mesh, known_space, &origin, &dir, limit_m);
+        // Unknown space that may be solid stops the ray before the surface behind it.
+        let blocked = unknown.and_then(|u| {
+            u.first_blocked(&origin, &dir, surface.map_or(limit_m, |h| h.toi_m))
+                .map(|toi_m| Hit {
+                    toi_m,
+                    normal: -dir,
+                    on_wall: true,
+                    front: true,
+                })
+        });
+        if let Some(hit) = blocked.or(surface) {
             limit_m = limit_m.min(hit.toi_m + PAD_COMPLIANCE_M);
             hits.push((origin, hit));
         }
@@ -151,7 +179,7 @@ fn pad_hit(
         return Err(CloseFailure::NoContact);
     };
     if !first.front {
-        return Err(inside_or_open(mesh, &origin, &dir));
+        return Err(inside_or_open(mesh, known_space, &origin, &dir));
     }
     let patch: Vec<&(Point3, Hit)> = hits
         .iter()
@@ -184,6 +212,7 @@ fn pad_hit(
 pub fn close_fingers(
     world_from_tcp: &Isometry3,
     mesh: &ClosingMesh,
+    unknown: Option<&UnknownProbe<'_>>,
     gripper: &Gripper,
     clearance_m: f64,
     min_clearance_m: f64,
@@ -192,6 +221,7 @@ pub fn close_fingers(
     match close_with(
         world_from_tcp,
         mesh,
+        unknown,
         gripper,
         clearance_m,
         min_clearance_m,
@@ -200,6 +230,7 @@ pub fn close_fingers(
         Err(CloseFailure::NoContact) => close_with(
             world_from_tcp,
             mesh,
+            unknown,
             gripper,
             clearance_m,
             min_clearance_m,
@@ -212,6 +243,7 @@ pub fn close_fingers(
 fn close_with(
     world_from_tcp: &Isometry3,
     mesh: &ClosingMesh,
+    unknown: Option<&UnknownProbe<'_>>,
     gripper: &Gripper,
     clearance_m: f64,
     min_clearance_m: f64,
@@ -220,6 +252,7 @@ fn close_with(
     let full_m = gripper.opening_max_m;
     let (t_plus, c_plus, seen_plus, n_plus) = pad_hit(
         mesh,
+        unknown,
         world_from_tcp,
         full_m / 2.0,
         &-Vector3::y(),
@@ -228,6 +261,7 @@ fn close_with(
     )?;
     let (t_minus, c_minus, seen_minus, n_minus) = pad_hit(
         mesh,
+        unknown,
         world_from_tcp,
         -full_m / 2.0,
         &Vector3::y(),

@@ -54,6 +54,14 @@ pub struct PlannerConfig {
     pub depth_step_m: f64,
     /// Deepest advance beyond the sampled point, metres (0 = the paper's single depth).
     pub max_depth_m: f64,
+    /// On a scene with the fused grid's space map (`PlanningScene::set_space`), close on
+    /// observed and completed surface against unknown space near the object (`unknown`);
+    /// off (the default), close on the observed mesh and its table walls as for a scene
+    /// without a map. Off by default because, on the simulated Table I, the rule leaves the
+    /// lying spoon and the screwdriver's shaft without any grasp: their sides below the
+    /// seen rim are unknown and not completed, so every pad stops on unknown space (README,
+    /// Known problems).
+    pub close_against_unknown: bool,
     /// Seed of the sampler.
     pub seed: u64,
 }
@@ -81,6 +89,7 @@ impl Default for PlannerConfig {
             pregrasp_retreat_m: 0.10,
             depth_step_m: 0.004,
             max_depth_m: 0.028,
+            close_against_unknown: false,
             seed: 0,
         }
     }

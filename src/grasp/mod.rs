@@ -10,20 +10,25 @@
 //!   to touch stops the finger; the rays touching within the pad's compliance form the
 //!   contact (see P1 below). The TCP is then re-centred between the two contacts, as the
 //!   coupled jaws of a real hand would push the object (or the arm would follow).
-//! - **What the fingers close on.** The reconstruction's underside is never observed, so the
-//!   mesh is completed down to the table under its lower rims (`support`). A contact on
-//!   that completion counts only in its top band, within 6 mm of seen surface, with the
-//!   seen surface's normal made level; deeper, nothing was seen and the pose is dropped.
-//!   Thin parts (a 6 mm shaft, a spoon's 3–7 mm handle) are seen only above their widest
-//!   line, so without the band their grasps always touched the completion.
+//! - **What the fingers close on.** A reconstruction's underside and far side are never
+//!   observed. On a scene fused from cameras (`PlanningScene::set_space`) the fingers close
+//!   on the observed and the completed mesh, and treat the pSDF's unknown space near the
+//!   object as possibly solid (`unknown`): inside the recovered shape, or within 1 cm of
+//!   observed surface. A finger that meets such space before a surface stops on nothing
+//!   known and the pose is dropped; a hand box overlapping it collides. A contact on
+//!   completed surface takes the completed points' larger c_i into P2. A surface not fused
+//!   from cameras (no space map) is completed down to the table under its lower rims
+//!   (`support`) instead, and a contact on that completion counts only within 6 mm of seen
+//!   surface, with the seen surface's normal made level.
 //! - **Candidates.** Level closing axes, a second axis across the surface's footprint, and
 //!   several depths along the approach per candidate (`candidates`): the paper's single pose
 //!   per sample closes, on a tabletop object, through the table or the unseen underside.
-//! - **Contact normals** are fitted to the patch the pad touches, not one sample's: a plane
-//!   through the recovered points under the pad's whole footprint (within 2.5 mm of the
-//!   contact along the push), weighted by 1/c_i; a strip too thin to fix a plane (a 6 mm
-//!   shaft) takes the 1/c_i-weighted mean normal of its points. A single pSDF normal is tens
-//!   of degrees noisy where the views were grazing.
+//! - **Contact normals** are the 1/c_i-weighted mean of the recovered normals under the
+//!   pad's whole footprint (within 1 mm of the contact along the push, facing the pad), not
+//!   one sample's (`patch`): the pad presses on its whole patch. Fusion fits its normals to
+//!   the field, a few degrees off on observed surface, while the points' positions from
+//!   grazing views are millimetres noisy; a plane fitted to those positions turned tens of
+//!   degrees on a lying handle and passed contacts outside the true friction cone.
 //! - **The fingertip ray.** Where a finger's centre and corner rays find nothing, the pads
 //!   close again with a ray along the fingertip's line as well, so a knife, spatula or spoon handle lying flat, lower than the
 //!   corner rays reach at the deepest pose the table allows, is pinched from above with the
@@ -80,6 +85,7 @@ mod refusal;
 mod sampling;
 mod scene;
 mod support;
+mod unknown;
 
 pub use candidates::{advanced, candidate_start, closing_axes, ClosingAxis};
 pub use closing::{close_fingers, CloseFailure, ClosedGrasp};
@@ -96,6 +102,7 @@ pub use planner::{plan, plan_in_scene, ArmReach};
 pub use sampling::sample_without_replacement;
 pub use scene::PlanningScene;
 pub use support::{table_walls, ClosingMesh};
+pub use unknown::{UnknownProbe, NEAR_OBSERVED_M};
 
 use crate::geometry::{Isometry3, Point3, Vector3};
 use std::collections::BTreeMap;
@@ -154,15 +161,16 @@ pub enum DropReason {
     TooNarrow,
     /// The hand at the pre-closing opening goes below the table plane.
     TableCollision,
-    /// A finger touches the reconstruction where nothing was observed: a wall of the
-    /// table-supported completion of the underside, farther than 6 mm (`WALL_BAND_M`) from
-    /// any seen surface.
+    /// A finger stops where nothing is known: on unknown space near the object that may be
+    /// solid (`unknown`), or, on a scene without a space map, on a wall of the table
+    /// completion farther than 6 mm from any seen surface.
     UnobservedContact,
     /// A contact is outside the friction cone (P1 = 0).
     FrictionCone,
     /// The pads cannot hold the estimated weight at these contacts (P4 = 0).
     CannotHold,
-    /// The hand at the pre-closing opening overlaps the reconstructed mesh.
+    /// The hand at the pre-closing opening overlaps the reconstructed mesh, or unknown
+    /// space near the object that may be solid.
     ObjectCollision,
     /// The arm reaches the grasp or its pre-grasp pose only outside its limits, or not at all.
     Unreachable,

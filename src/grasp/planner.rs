@@ -12,6 +12,7 @@ use super::patch::patch_normal;
 use super::refusal::refusal;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
+use super::unknown::UnknownProbe;
 use super::{Contact, DropReason, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
 use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
@@ -58,6 +59,8 @@ struct Context<'a> {
     mass: Option<&'a MassEstimate>,
     p4_active: bool,
     grip: PadGrip,
+    /// The fused grid's unknown space near the object, when the scene has it.
+    unknown: Option<UnknownProbe<'a>>,
 }
 
 /// Radius of the patch whose mean normal is a contact's normal, as a fraction of the pad's
@@ -68,10 +71,10 @@ const PAD_FOOTPRINT: f64 = 0.25;
 /// side faces of a small part (a handle's edges, at 90°) are left out.
 const FACING_COS: f64 = 0.5;
 
-/// A contact on a wall of the table completion counts when observed surface lies within
-/// this distance of it: the wall's top band, right under a seen lower rim, metres. On the
-/// simulated evaluation 4 mm left most shaft grasps on the screwdriver dropped; 6 mm took
-/// its handover stability from 3 % to 30 % and the spoon's tool use from 0 % to 53 %.
+/// On a scene without a space map (a surface not fused from cameras), a contact on a wall of
+/// the table completion counts when observed surface lies within this distance of it: the
+/// wall's top band, right under a seen lower rim, metres. A scene with the map closes by
+/// the unknown-space rule (`unknown`) instead.
 const WALL_BAND_M: f64 = 0.006;
 
 /// A pose that passed the cheap checks and has been scored; collision and reach are left.
@@ -88,6 +91,7 @@ impl Context<'_> {
         let closed = close_fingers(
             pose,
             &self.scene.mesh,
+            self.unknown.as_ref(),
             self.gripper,
             cfg.approach_clearance_m,
             cfg.min_clearance_m,
@@ -120,7 +124,7 @@ impl Context<'_> {
                 self.patch_normal(point, &push, &tcp)
                     .or_else(|| self.pad_normal(point, &push))
                     .unwrap_or(self.surface.normals[i])
-            } else if distance_m <= WALL_BAND_M {
+            } else if self.unknown.is_none() && distance_m <= WALL_BAND_M {
                 self.wall_normal(point, &push)
                     .unwrap_or(closed.touched_normals[k])
             } else {
@@ -227,11 +231,24 @@ impl Context<'_> {
     /// The expensive checks of a scored pose: the hand against the object, then the arm.
     fn finish(&self, scored: Scored) -> Result<Grasp, DropReason> {
         let mut grasp = scored.grasp;
-        if self.scene.mesh.parts().any(|(part, _)| {
-            self.hand
-                .hits_mesh(&grasp.world_from_tcp, scored.opening_m, part)
-        }) {
+        if self
+            .scene
+            .mesh
+            .closing_parts(self.unknown.is_some())
+            .any(|(part, _)| {
+                self.hand
+                    .hits_mesh(&grasp.world_from_tcp, scored.opening_m, part)
+            })
+        {
             return Err(DropReason::ObjectCollision);
+        }
+        if let Some(unknown) = &self.unknown {
+            let boxes = self.hand.boxes_at(scored.opening_m);
+            if boxes.iter().rev().any(|(tcp_from_box, shape)| {
+                unknown.box_blocked(&(grasp.world_from_tcp * tcp_from_box), &shape.half_extents)
+            }) {
+                return Err(DropReason::ObjectCollision);
+            }
         }
         grasp.joints = self
             .reach
@@ -432,6 +449,9 @@ pub fn plan_in_scene(
             friction_coefficient: gripper.pad.friction_coefficient,
             torsion_radius_m: gripper.pad.torsion_radius_m,
         },
+        unknown: scene
+            .unknown_probe(surface)
+            .filter(|_| config.close_against_unknown),
     };
 
     // Candidates: every start × every rotation, in a fixed order.

@@ -4,12 +4,18 @@
 //! it depends only on the surface and the table, not on the task, the model or the seed. A
 //! session that plans several tasks on one perception, or an evaluation that plans every
 //! model on one capture, builds it once.
+//!
+//! A scene built from cameras also carries the fused grid's known and unknown space
+//! ([`PlanningScene::set_space`], `unknown`) and the completed surface: the fingers then
+//! close against what is known, not against the table walls of `support`.
 
 use super::mass::{
     volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
 };
 use super::support::ClosingMesh;
+use super::unknown::{UnknownProbe, UnknownSpace};
 use super::GraspError;
+use crate::fusion::SpaceMap;
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::{Plane, Point3, Surface, TriMesh};
 
@@ -21,6 +27,9 @@ pub struct PlanningScene {
     pub(crate) mesh: ClosingMesh,
     /// The support plane the mesh was completed down to.
     pub(crate) table: Plane,
+    /// The fused grid's unknown space near the object (`None`: not from cameras, the table
+    /// walls stand for the underside).
+    unknown: Option<UnknownSpace>,
     /// The completed shape as solid column pieces (for the mass estimate of P4).
     volume: Vec<VolumeSample>,
     /// The object's mass and centre of mass: uniform density until
@@ -64,6 +73,7 @@ impl PlanningScene {
             index,
             mesh: closing,
             table: *table,
+            unknown: None,
             volume,
             mass,
             surface_points: surface.len(),
@@ -74,6 +84,37 @@ impl PlanningScene {
     /// The table plane the scene was built against.
     pub fn table(&self) -> &Plane {
         &self.table
+    }
+
+    /// Closes against what the cameras established: `space` is the fused grid's map
+    /// (`fusion::Extraction::space`) and `completed` the completed mesh
+    /// (`completion::Completion::mesh`), whose points `surface` (the one the scene indexes)
+    /// holds. From then on a finger closes on observed or completed surface and treats
+    /// unknown space near the object as possibly solid (`unknown`), instead of closing on
+    /// the table walls.
+    pub fn set_space(
+        &mut self,
+        surface: &Surface,
+        space: SpaceMap,
+        completed: Option<&TriMesh>,
+    ) -> Result<(), GraspError> {
+        self.check_surface(surface)?;
+        if let Some(mesh) = completed.filter(|m| !m.triangles.is_empty()) {
+            self.memory_bytes += mesh.vertices.len() * 24 + mesh.triangles.len() * (12 + 128);
+            self.mesh.completed = Some(mesh.to_parry()?);
+        }
+        self.memory_bytes += space.memory_bytes();
+        self.unknown = Some(UnknownSpace::new(space, surface));
+        Ok(())
+    }
+
+    /// The unknown-space rule over `surface` (the scene's), when the scene has a map.
+    pub(crate) fn unknown_probe<'a>(&'a self, surface: &'a Surface) -> Option<UnknownProbe<'a>> {
+        self.unknown.as_ref().map(|space| UnknownProbe {
+            space,
+            index: &self.index,
+            surface,
+        })
     }
 
     /// Re-estimates the mass with a density per point of the object (kg/m³), e.g. the

@@ -35,12 +35,15 @@ const BELOW_MARGIN_M: f64 = 0.0015;
 /// taken for the underside rather than a hole.
 const PROBE_DEPTH_M: f64 = 0.012;
 
-/// What the fingers close on: the observed reconstruction and, apart, the walls that
-/// complete it down to the table. Kept as two BVHs so the large observed mesh is indexed
-/// once, and so every hit says whether it touched something seen.
+/// What the fingers close on: the observed reconstruction, the completed (predicted) surface
+/// when there is one, and, apart, the walls that complete the observed mesh down to the
+/// table. Kept as separate BVHs so the large observed mesh is indexed once, and so every hit
+/// says whether it touched something observed or completed.
 pub struct ClosingMesh {
     /// The reconstruction's mesh.
     pub observed: ParryMesh,
+    /// The completed surface; `None` without completion.
+    pub completed: Option<ParryMesh>,
     /// The walls from its lower rims to the table; `None` when there are none.
     pub walls: Option<ParryMesh>,
 }
@@ -56,12 +59,31 @@ impl ClosingMesh {
         } else {
             Some(walls.to_parry()?)
         };
-        Ok(ClosingMesh { observed, walls })
+        Ok(ClosingMesh {
+            observed,
+            completed: None,
+            walls,
+        })
     }
 
-    /// The meshes with a flag that says which is the walls.
+    /// The observed mesh and its walls, with a flag that says which is the walls: the
+    /// solid the mass estimate weighs.
     pub fn parts(&self) -> impl Iterator<Item = (&ParryMesh, bool)> {
         std::iter::once((&self.observed, false)).chain(self.walls.iter().map(|w| (w, true)))
+    }
+
+    /// The meshes a finger closes on and the hand must not overlap, with the walls' flag:
+    /// with `known_space` (the fused grid's unknown space stands for the unseen side) the
+    /// observed and the completed mesh; without, the observed mesh and its walls.
+    pub fn closing_parts(&self, known_space: bool) -> impl Iterator<Item = (&ParryMesh, bool)> {
+        let (completed, walls) = if known_space {
+            (self.completed.as_ref(), None)
+        } else {
+            (None, self.walls.as_ref())
+        };
+        std::iter::once((&self.observed, false))
+            .chain(completed.map(|c| (c, false)))
+            .chain(walls.map(|w| (w, true)))
     }
 }
 

@@ -253,14 +253,15 @@ impl ObjectSession {
             None => {
                 let started = Instant::now();
                 let perception = &cached.perception;
-                // The fingers close on the observed mesh (and the table walls the scene adds),
-                // not on the completed one: a predicted surface a few millimetres off (a
-                // spoon's mirror plane) stands in the fingers' way and costs every grasp on
-                // it. Completed points are still scored and weighed (P2, P4).
-                let mut scene = PlanningScene::new(
-                    &perception.extraction.surface,
-                    &perception.extraction.mesh,
-                    &table,
+                // The fingers close on the observed and the completed mesh, against the
+                // fused grid's unknown space (`PlanningScene::set_space`); the mass is
+                // weighed on the observed mesh completed down to the table.
+                let extraction = &perception.extraction;
+                let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+                scene.set_space(
+                    &extraction.surface,
+                    extraction.space.clone(),
+                    perception.completion.as_ref().map(|c| &c.mesh),
                 )?;
                 scene.set_class_densities(&class, &perception.keypoints.keypoints);
                 let scene = Arc::new(scene);
