@@ -42,7 +42,7 @@ fn trials(class: &str, model: ModelKind, seed: u64, n: usize, tasks: &[&str]) ->
 }
 
 #[test]
-#[ignore = "with the pad's mean normal 2 of 3 hold (was 1 of 3), but scene 1 is an honest refusal: p4_cannot_hold 72, friction_cone 41 of 135 (README, Known problems)"]
+#[ignore = "1 of 3 hold on the merged main: the plane fitted to grazing-noisy positions under the pad is 17-31 deg off the true normal (probe_screwdriver; README, Known problems)"]
 fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     let mut stable = 0;
     for trial in trials(
@@ -106,7 +106,7 @@ fn touches(parts: &[String], part: &str) -> bool {
 }
 
 #[test]
-#[ignore = "the baseline's best grasp on scene 1 is on the shaft (P1 0.98, P2 0.72 beat the handle's), with or without the pad's mean normal (README, Known problems)"]
+#[ignore = "the baseline's best grasp on scene 1 is on the shaft: P1 0.98 and P2 0.72 on its clean normals beat the handle's (README, Known problems)"]
 fn screwdriver_handover_takes_the_shaft_and_the_baseline_the_handle() {
     let handover = ModelKind::Task("handover".into());
     for parts in planned(landing_parts("screwdriver", handover, 12)) {

@@ -23,12 +23,11 @@
 //! - **Candidates.** Level closing axes, a second axis across the surface's footprint, and
 //!   several depths along the approach per candidate (`candidates`): the paper's single pose
 //!   per sample closes, on a tabletop object, through the table or the unseen underside.
-//! - **Contact normals** are the 1/c_i-weighted mean of the recovered normals under the
-//!   pad's whole footprint (within 1 mm of the contact along the push, facing the pad), not
-//!   one sample's (`patch`): the pad presses on its whole patch. Fusion fits its normals to
-//!   the field, a few degrees off on observed surface, while the points' positions from
-//!   grazing views are millimetres noisy; a plane fitted to those positions turned tens of
-//!   degrees on a lying handle and passed contacts outside the true friction cone.
+//! - **Contact normals** are fitted to the patch the pad touches, not one sample's: a plane
+//!   through the recovered points under the pad's whole footprint (within 1 mm of the
+//!   contact along the push), weighted by 1/c_i; a strip too thin to fix a plane (a 6 mm
+//!   shaft) takes the 1/c_i-weighted mean normal of its points. A single pSDF normal is tens
+//!   of degrees noisy where the views were grazing.
 //! - **The fingertip ray.** Where a finger's centre and corner rays find nothing, the pads
 //!   close again with a ray along the fingertip's line as well, so a knife, spatula or spoon handle lying flat, lower than the
 //!   corner rays reach at the deepest pose the table allows, is pinched from above with the
