@@ -253,9 +253,11 @@ impl ObjectSession {
             None => {
                 let started = Instant::now();
                 let perception = &cached.perception;
-                // The fingers close on the observed and the completed mesh, against the
-                // fused grid's unknown space (`PlanningScene::set_space`); the mass is
-                // weighed on the observed mesh completed down to the table.
+                // The scene carries the fused grid's space map and the completed mesh
+                // (`PlanningScene::set_space`): with `close_against_unknown` the fingers close
+                // on observed and completed surface against unknown space; by default, on the
+                // observed mesh and its table walls. The mass is weighed on the observed mesh
+                // completed down to the table.
                 let extraction = &perception.extraction;
                 let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
                 scene.set_space(
