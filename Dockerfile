@@ -31,9 +31,12 @@ COPY --from=build /usr/local/bin/keygrasp /usr/local/bin/keygrasp
 COPY --chown=keygrasp:keygrasp models ./models
 COPY config/keygrasp.toml /etc/keygrasp/keygrasp.toml
 USER keygrasp
+# MALLOC_ARENA_MAX: glibc gives each thread that allocates its own arena, and the planner's
+# threads keep them; two arenas keep the resident memory flat (deploy/README.md, Soak).
 ENV KEYGRASP_CONFIG=/etc/keygrasp/keygrasp.toml \
     KEYGRASP_MODELS_DIR=/srv/keygrasp/models \
-    KEYGRASP_LOG_FORMAT=json
+    KEYGRASP_LOG_FORMAT=json \
+    MALLOC_ARENA_MAX=2
 EXPOSE 50051 8080
 # /models is where deployments mount a persistent store (uploaded exemplars survive restarts).
 VOLUME ["/srv/keygrasp/models"]

@@ -4,6 +4,8 @@
 //! ```text
 //! cargo run --release --example loadgen [-- --sessions 48 --width 320 --task pour]
 //! ```
+//! `--no-artefacts` runs the server with `plan_artefacts = "off"` (no heatmap or surface
+//! rendered per plan), to show what the dashboard's pictures cost.
 //! Prints full sessions per second, p50/p99 session latency and the process's peak
 //! resident memory (VmHWM: server and client share the process, so it bounds the server).
 //! Then, per level, where a session's time goes: the mean client-side time of each RPC and
@@ -24,6 +26,7 @@ struct Options {
     class: String,
     task: String,
     levels: Vec<usize>,
+    artefacts: keygrasp::service::config::ArtefactPolicy,
 }
 
 fn parse_args() -> anyhow::Result<Options> {
@@ -33,6 +36,7 @@ fn parse_args() -> anyhow::Result<Options> {
         class: "cup".into(),
         task: "pour".into(),
         levels: vec![1, 4, 16],
+        artefacts: Default::default(),
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -51,6 +55,7 @@ fn parse_args() -> anyhow::Result<Options> {
                     .map(str::parse)
                     .collect::<Result<_, _>>()?
             }
+            "--no-artefacts" => options.artefacts = keygrasp::service::config::ArtefactPolicy::Off,
             other => anyhow::bail!("unknown flag {other}"),
         }
     }
@@ -68,6 +73,7 @@ fn main() -> anyhow::Result<()> {
 async fn run(options: Options) -> anyhow::Result<()> {
     let mut config = ServiceConfig::default();
     config.sessions.max_sessions = 64;
+    config.plan_artefacts = options.artefacts;
     let server = load_common::start_server(config).await?;
     let (frames, (width, height)) = load_common::rendered_frames(&options.class, options.width)?;
     let frames = Arc::new(frames);

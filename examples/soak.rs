@@ -10,7 +10,8 @@
 //! sessions done, errors, p50/p99 session latency and the resident memory (VmRSS) with its
 //! least-squares slope in MB per hour after the first tenth of the run (warm-up: allocator
 //! arenas and caches grow to their working size). A flat memory has a slope within noise
-//! (a few MB/h); the last line says FLAT or GROWING against `--max-slope-mb-h` (default 20).
+//! (a few MB/h); the last line says FLAT, GROWING or SHRINKING against `--max-slope-mb-h`
+//! (default 20).
 
 #[path = "load_common/mod.rs"]
 #[allow(dead_code)] // the soak counts sessions; the per-RPC breakdown is loadgen's
@@ -186,10 +187,12 @@ async fn run(o: Options) -> anyhow::Result<()> {
         steady.last().map_or(f64::NAN, |s| s.1),
         slope_mb_h,
         steady.len(),
-        if slope_mb_h.abs() <= o.max_slope_mb_h {
-            "FLAT"
-        } else {
+        if slope_mb_h > o.max_slope_mb_h {
             "GROWING"
+        } else if slope_mb_h < -o.max_slope_mb_h {
+            "SHRINKING"
+        } else {
+            "FLAT"
         }
     );
     Ok(())

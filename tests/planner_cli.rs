@@ -77,11 +77,15 @@ fn plan_command_prints_the_issue_4_object_and_rejects_bad_input() {
         .values()
         .map(|n| n.as_u64().unwrap())
         .sum();
-    assert_eq!(
-        dropped as usize + v["grasps"].as_array().unwrap().len(),
-        135,
-        "{stdout}"
-    );
+    // Every one of the 135 candidates is dropped with a reason or passes; the plan returns
+    // at most `--max-grasps` (10) of those that pass.
+    let returned = v["grasps"].as_array().unwrap().len();
+    assert!(returned <= 10, "{stdout}");
+    if returned < 10 {
+        assert_eq!(dropped as usize + returned, 135, "{stdout}");
+    } else {
+        assert!(dropped as usize + returned <= 135, "{stdout}");
+    }
     assert!(v["timings_ms"]["task_scoring"].as_f64().unwrap() >= 0.0);
 
     let (ok, _, stderr) = run(&[

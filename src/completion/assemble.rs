@@ -8,7 +8,7 @@ use crate::geometry::variation::surface_variation;
 use crate::geometry::{Plane, Point3, PointOrigin, Surface, TriMesh};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
-use std::collections::HashMap;
+use rustc_hash::FxHashMap;
 
 /// Most completed points sampled, as for the observed surface (`fusion::extract`).
 const MAX_POINTS: usize = 200_000;
@@ -20,14 +20,14 @@ const BELOW_TABLE_TOLERANCE_M: f64 = 0.001;
 /// 27 cells.
 struct Occupancy {
     radius_m: f64,
-    cells: HashMap<[i64; 3], Vec<Point3>>,
+    cells: FxHashMap<[i64; 3], Vec<Point3>>,
 }
 
 impl Occupancy {
     fn new(radius_m: f64) -> Self {
         Occupancy {
             radius_m,
-            cells: HashMap::new(),
+            cells: FxHashMap::default(),
         }
     }
 
@@ -47,20 +47,34 @@ impl Occupancy {
     fn covered(&self, p: &Point3) -> bool {
         let [x, y, z] = self.key(p);
         let r2 = self.radius_m * self.radius_m;
-        for dx in -1..=1 {
-            for dy in -1..=1 {
-                for dz in -1..=1 {
-                    if let Some(cell) = self.cells.get(&[x + dx, y + dy, z + dz]) {
-                        if cell.iter().any(|q| (q - p).norm_squared() <= r2) {
-                            return true;
-                        }
-                    }
-                }
-            }
-        }
-        false
+        // Nearest cells first: a covered point is most often covered from its own cell.
+        NEIGHBOUR_CELLS.iter().any(|[dx, dy, dz]| {
+            self.cells
+                .get(&[x + dx, y + dy, z + dz])
+                .is_some_and(|cell| cell.iter().any(|q| (q - p).norm_squared() <= r2))
+        })
     }
 }
+
+/// The 27 cells around a cell, ordered by distance: itself, its faces, edges, corners.
+const NEIGHBOUR_CELLS: [[i64; 3]; 27] = {
+    let mut cells = [[0i64; 3]; 27];
+    let mut n = 0;
+    let mut rank = 0;
+    while rank <= 3 {
+        let mut i = 0;
+        while i < 27 {
+            let d = [i as i64 / 9 - 1, (i as i64 / 3) % 3 - 1, i as i64 % 3 - 1];
+            if d[0].abs() + d[1].abs() + d[2].abs() == rank {
+                cells[n] = d;
+                n += 1;
+            }
+            i += 1;
+        }
+        rank += 1;
+    }
+    cells
+};
 
 /// The growing completed mesh.
 pub(super) struct Assembler<'a> {
@@ -109,15 +123,19 @@ impl<'a> Assembler<'a> {
             .iter()
             .filter(|tri| {
                 let centroid = Point3::from((tri[0].coords + tri[1].coords + tri[2].coords) / 3.0);
-                let finite = tri.iter().all(|p| p.coords.iter().all(|c| c.is_finite()));
-                let above = self.support.is_none_or(|plane| {
-                    tri.iter()
-                        .all(|p| plane.signed_distance_m(p) >= -BELOW_TABLE_TOLERANCE_M)
-                });
-                let free = self
-                    .free_space
-                    .is_some_and(|space| space.is_observed_free(&centroid));
-                finite && above && !free && !self.occupancy.covered(&centroid)
+                let finite = || tri.iter().all(|p| p.coords.iter().all(|c| c.is_finite()));
+                let above = || {
+                    self.support.is_none_or(|plane| {
+                        tri.iter()
+                            .all(|p| plane.signed_distance_m(p) >= -BELOW_TABLE_TOLERANCE_M)
+                    })
+                };
+                let free = || {
+                    self.free_space
+                        .is_some_and(|space| space.is_observed_free(&centroid))
+                };
+                // Cheapest test first: most rotated copies land on surface already there.
+                finite() && above() && !self.occupancy.covered(&centroid) && !free()
             })
             .collect();
         for tri in &keep {
@@ -235,5 +253,22 @@ mod tests {
         assert!(occupancy.covered(&Point3::new(0.0080, 0.0, 0.0)));
         assert!(!occupancy.covered(&Point3::new(0.0135, 0.0, 0.0)));
         assert!(!occupancy.covered(&Point3::new(0.0101, 0.0035, 0.0)));
+        // Across a cell corner: found through a corner neighbour.
+        assert!(occupancy.covered(&Point3::new(0.0085, -0.0008, -0.0008)));
+    }
+
+    #[test]
+    fn the_neighbour_cells_are_all_27_nearest_first() {
+        let mut sorted = NEIGHBOUR_CELLS.to_vec();
+        assert_eq!(sorted[0], [0, 0, 0]);
+        let ranks: Vec<i64> = sorted
+            .iter()
+            .map(|d| d.iter().map(|c| c.abs()).sum())
+            .collect();
+        assert!(ranks.windows(2).all(|w| w[0] <= w[1]), "{ranks:?}");
+        sorted.sort_unstable();
+        sorted.dedup();
+        assert_eq!(sorted.len(), 27);
+        assert!(sorted.iter().flatten().all(|c| (-1..=1).contains(c)));
     }
 }

@@ -10,7 +10,8 @@
 use super::memory::MemoryBudget;
 use super::perceive::{perceive_with, PerceiveError, PerceiveOptions, Perception};
 use super::plan::{plan, PipelineError, PlanReport, TaskScorer};
-use crate::camera::Frame;
+use crate::camera::{Frame, Silhouette};
+use crate::completion::{FreeSpace, SeenFree};
 use crate::fusion::{ExtractConfig, FusionConfig, FusionError, PsdfGrid};
 use crate::geometry::Plane;
 use crate::grasp::{ArmReach, GraspError, Gripper, PlannerConfig, PlanningScene};
@@ -246,6 +247,11 @@ impl ObjectSession {
         let fresh = !self.is_cached(seed);
         let table = self.table;
         let class = self.class.clone();
+        let silhouettes: Vec<Silhouette> = self
+            .views
+            .iter()
+            .filter_map(|v| v.silhouette.clone())
+            .collect();
         let cached = self.cached(seed)?;
         let perceive_ms = if fresh { cached.perceive_ms } else { 0.0 };
         let (scene, scene_ms) = match &cached.scene {
@@ -265,8 +271,14 @@ impl ObjectSession {
                     extraction.space.clone(),
                     perception.completion.as_ref().map(|c| &c.mesh),
                 )?;
-                let space = &perception.extraction.space;
-                scene.carve_free_space(|p| space.state_at(p) == crate::fusion::SpaceState::Free);
+                // What the cameras saw through, in front of the object (the grid's free
+                // space) and beside it (the views' silhouettes), holds no mass.
+                let silhouettes: Vec<&Silhouette> = silhouettes.iter().collect();
+                let seen_free = SeenFree {
+                    space: &perception.extraction.space,
+                    silhouettes: &silhouettes,
+                };
+                scene.carve_free_space(|p| seen_free.is_observed_free(p));
                 scene.set_class_densities(&class, &perception.keypoints.keypoints);
                 let scene = Arc::new(scene);
                 cached.scene = Some(scene.clone());
