@@ -42,7 +42,6 @@ fn trials(class: &str, model: ModelKind, seed: u64, n: usize, tasks: &[&str]) ->
 }
 
 #[test]
-#[ignore = "1 of 3 hold on the merged main: the plane fitted to grazing-noisy positions under the pad is 17-31 deg off the true normal (probe_screwdriver; README, Known problems)"]
 fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     let mut stable = 0;
     for trial in trials(
