@@ -72,7 +72,10 @@ pub async fn run_app(
         .add_service(reflection_v1alpha)
         .add_service(planner)
         .serve_with_incoming_shutdown(
-            tonic::transport::server::TcpIncoming::from(grpc_listener),
+            // Without TCP_NODELAY a reply written in two segments waits for the client's
+            // delayed ACK (40 ms on Linux) before its second part leaves: a third of a
+            // session's time on loopback.
+            tonic::transport::server::TcpIncoming::from(grpc_listener).with_nodelay(Some(true)),
             stopped(stop_rx.clone()),
         );
     let http = axum::serve(http_listener, http::router(app.clone()))
