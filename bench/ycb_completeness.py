@@ -12,7 +12,9 @@ writes `surface.ply`, the scan's own surface in the world frame. Then:
 completeness = mean distance from points sampled uniformly on the WHOLE true surface (seen or
 not) to the nearest reconstructed point; accuracy = mean distance from the reconstructed
 points to the true surface (to the nearest of a dense sample of it). Both in mm, lower is
-better. Open3D's points on the table plane (z < 0.5 mm) are dropped.
+better. Normal error: keygrasp's own split (observed points against the triangle they project
+on; completed points within 1 cm), and, the same rule for both systems, the angle to the
+normal of the nearest true triangle for every point within 4 mm of the truth. Open3D's points on the table plane (z < 0.5 mm) are dropped.
 
 Usage (creates its own venv in /tmp and installs open3d-cpu==0.19.0 there; Open3D needs
 Debian's libusb-1.0-0: `apt-get install -y libusb-1.0-0`):
@@ -53,6 +55,10 @@ def ensure_environment():
     os.execv(str(python), [str(python), __file__] + sys.argv[1:])
 
 
+def none_nan(value):
+    return float("nan") if value is None else float(value)
+
+
 def run(cmd):
     out = subprocess.run([str(c) for c in cmd], capture_output=True, text=True)
     if out.returncode != 0:
@@ -69,7 +75,28 @@ def open3d_points(capture, voxel_m, trunc_m):
         color_type=o3d.pipelines.integration.TSDFVolumeColorType.NoColor)
     for rgbd, intrinsic, extrinsic in load_frames(capture):
         volume.integrate(rgbd, intrinsic, extrinsic)
-    return np.asarray(volume.extract_point_cloud().points)
+    cloud = volume.extract_point_cloud()
+    return np.asarray(cloud.points), np.asarray(cloud.normals)
+
+
+def median_normal_error_deg(points, normals, truth_mesh, max_m=0.004):
+    """Median angle between each point's normal and the normal of the true triangle nearest
+    it, over points within `max_m` of the truth (the same rule for both systems)."""
+    import numpy as np
+    import open3d as o3d
+
+    if len(points) == 0 or len(normals) != len(points):
+        return float("nan")
+    scene = o3d.t.geometry.RaycastingScene()
+    scene.add_triangles(o3d.t.geometry.TriangleMesh.from_legacy(truth_mesh))
+    closest = scene.compute_closest_points(o3d.core.Tensor(points, dtype=o3d.core.float32))
+    nearest = closest["points"].numpy()
+    true_normals = closest["primitive_normals"].numpy()
+    near = np.linalg.norm(nearest - points, axis=1) <= max_m
+    n = normals[near] / (np.linalg.norm(normals[near], axis=1, keepdims=True) + 1e-30)
+    t = true_normals[near] / (np.linalg.norm(true_normals[near], axis=1, keepdims=True) + 1e-30)
+    cos = np.clip(np.sum(n * t, axis=1), -1.0, 1.0)
+    return float(np.median(np.degrees(np.arccos(cos)))) if len(cos) else float("nan")
 
 
 def mean_nearest_mm(queries, targets):
@@ -82,10 +109,11 @@ def mean_nearest_mm(queries, targets):
     return 1000.0 * float(np.mean(cloud(queries).compute_point_cloud_distance(cloud(targets))))
 
 
-def table_free(points, min_z=0.0005):
+def table_free(points, normals, min_z=0.0005):
     """Drops reconstructed table points (both systems see only the masked object, but a
     masked pixel at the object's foot can still carry table depth)."""
-    return points[points[:, 2] > min_z]
+    keep = points[:, 2] > min_z
+    return points[keep], (normals[keep] if len(normals) == len(points) else normals)
 
 
 def main():
@@ -122,12 +150,12 @@ def main():
                                          "--ply", ply, "--json"]))
                 kg = o3d.io.read_point_cloud(str(ply))
                 kg_points = np.asarray(kg.points)
-                o3d_points_ = open3d_points(capture, args.voxel_mm / 1000,
-                                            args.truncation_mm / 1000)
+                o3d_points_, o3d_normals = open3d_points(capture, args.voxel_mm / 1000,
+                                                         args.truncation_mm / 1000)
                 truth = o3d.io.read_triangle_mesh(str(capture / "surface.ply"))
                 samples = np.asarray(truth.sample_points_uniformly(TRUTH_SAMPLES).points)
                 dense = np.asarray(truth.sample_points_uniformly(DENSE_TRUTH).points)
-                o3d_points_ = table_free(o3d_points_)
+                o3d_points_, o3d_normals = table_free(o3d_points_, o3d_normals)
                 row = {
                     "object": obj, "yaw_deg": yaw,
                     "kg_completeness": mean_nearest_mm(samples, kg_points),
@@ -138,6 +166,15 @@ def main():
                     "kg_completed_points": report.get("completed_points"),
                     "kg_accuracy_observed": report.get("accuracy_observed_mm", float("nan")),
                     "kg_accuracy_completed": report.get("accuracy_completed_mm", float("nan")),
+                    "kg_normal_observed": none_nan(
+                        report.get("normal_error_observed_median_deg")),
+                    "kg_normal_smoothed": none_nan(
+                        report.get("normal_error_observed_smoothed_median_deg")),
+                    "kg_normal_completed": none_nan(
+                        report.get("normal_error_completed_median_deg")),
+                    "kg_normal_all": median_normal_error_deg(
+                        kg_points, np.asarray(kg.normals), truth),
+                    "o3d_normal_all": median_normal_error_deg(o3d_points_, o3d_normals, truth),
                 }
                 rows.append(row)
                 print(f"{obj} yaw {yaw:5.1f}: keygrasp {row['kg_completeness']:.2f} / "
@@ -150,8 +187,11 @@ def main():
           f"load average {load[0]:.1f} / {load[1]:.1f} / {load[2]:.1f} on {os.cpu_count()} cores\n")
     print("| object | completeness keygrasp (mm) | completeness Open3D (mm) | accuracy keygrasp (mm) "
           "| accuracy Open3D (mm) | keygrasp accuracy observed / completed (mm) "
-          "| points keygrasp (completed) / Open3D |")
-    print("|---|---|---|---|---|---|---|")
+          "| points keygrasp (completed) / Open3D "
+          "| median normal error keygrasp observed / completed (deg) "
+          "| observed, against the truth's normal over 2 mm (deg) "
+          "| median normal error, all points, keygrasp / Open3D (deg) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
     for obj in args.objects.split(","):
         mine = [r for r in rows if r["object"] == obj]
         mean = lambda key: sum(r[key] for r in mine) / len(mine)  # noqa: E731
@@ -159,7 +199,10 @@ def main():
               f"{mean('kg_accuracy'):.2f} | {mean('o3d_accuracy'):.2f} | "
               f"{mean('kg_accuracy_observed'):.2f} / {mean('kg_accuracy_completed'):.2f} | "
               f"{mean('kg_points'):.0f} ({mean('kg_completed_points'):.0f}) / "
-              f"{mean('o3d_points'):.0f} |")
+              f"{mean('o3d_points'):.0f} | "
+              f"{mean('kg_normal_observed'):.1f} / {mean('kg_normal_completed'):.1f} | "
+              f"{mean('kg_normal_smoothed'):.1f} | "
+              f"{mean('kg_normal_all'):.1f} / {mean('o3d_normal_all'):.1f} |")
 
 
 if __name__ == "__main__":

@@ -4,14 +4,15 @@
 //! (normals, `uncertainty`, `variation`, and `completed` = 1 on completed points), and
 //! reports timings, how many points were observed and completed, the unknown fraction of
 //! the object's box and, for synthetic captures, accuracy / completeness / chamfer, also
-//! split into observed and completed parts.
+//! split into observed and completed parts, and the median and p90 angular error of the
+//! normals on each part.
 
 use anyhow::Context;
 use keygrasp::camera::Silhouette;
 use keygrasp::capture::Capture;
-use keygrasp::completion::metrics::split_metrics;
+use keygrasp::completion::metrics::{completed_normal_errors_deg, split_metrics};
 use keygrasp::completion::{complete, unknown_fraction, CompletionConfig, SeenFree};
-use keygrasp::fusion::metrics::extraction_metrics;
+use keygrasp::fusion::metrics::{extraction_metrics, normal_errors, quantile_deg};
 use keygrasp::fusion::{ExtractConfig, FusionConfig, PsdfGrid};
 use keygrasp::geometry::ply::{origin_flags, write_points_to, ByteProperty, PointProperty};
 use keygrasp::geometry::{Plane, Point3, TriMesh};
@@ -156,6 +157,12 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         }
     };
     let extract_ms = start.elapsed().as_secs_f64() * 1000.0 - completion_ms;
+    // Scored before the completion is appended: `normal_errors` counts every point whose
+    // projection a camera saw, and a completed point may land near seen truth.
+    let observed_normal_errors = capture
+        .ground_truth
+        .as_ref()
+        .map(|truth| normal_errors(&extraction.surface, &truth.mesh, &capture.frames));
     if let Some(c) = &completion {
         extraction.surface.append(&c.surface);
     }
@@ -232,6 +239,17 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         report["completeness_completed_mm"] = split.completeness_completed_mm.into();
         report["completeness_whole_mm"] = split.completeness_mm.into();
         report["unseen_truth_samples"] = split.unseen_samples.into();
+        if let Some(errors) = &observed_normal_errors {
+            report["normal_error_observed_median_deg"] = errors.median_deg().into();
+            report["normal_error_observed_p90_deg"] = errors.quantile_deg(0.9).into();
+            report["normal_error_observed_points"] = errors.observed_deg.len().into();
+            report["normal_error_observed_smoothed_median_deg"] =
+                errors.smoothed_median_deg().into();
+        }
+        let completed_deg = completed_normal_errors_deg(surface, &truth.mesh);
+        report["normal_error_completed_median_deg"] = quantile_deg(&completed_deg, 0.5).into();
+        report["normal_error_completed_p90_deg"] = quantile_deg(&completed_deg, 0.9).into();
+        report["normal_error_completed_points"] = completed_deg.len().into();
     }
     if args.json {
         println!("{report}");

@@ -151,9 +151,14 @@ impl<'a> Assembler<'a> {
         keep.len()
     }
 
-    /// Every vertex so far, completed ones only.
-    pub fn completed_vertices(&self) -> &[Point3] {
-        &self.vertices
+    /// Number of completed vertices so far.
+    pub fn vertex_count(&self) -> usize {
+        self.vertices.len()
+    }
+
+    /// The completed vertices added since the count was `start`.
+    pub fn vertices_since(&self, start: usize) -> &[Point3] {
+        self.vertices.get(start..).unwrap_or(&[])
     }
 
     /// The completed mesh (unshared vertices: each predicted triangle is its own).

@@ -11,8 +11,8 @@
 use crate::camera::Frame;
 use crate::fusion::metrics::seen_by;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Point3, TriMesh};
-use parry3d_f64::query::PointQuery;
+use crate::geometry::{Point3, PointOrigin, Surface, TriMesh};
+use parry3d_f64::query::{PointQuery, PointQueryWithLocation};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rayon::prelude::*;
@@ -95,4 +95,37 @@ pub fn split_metrics(
         seen_samples: seen.len(),
         unseen_samples: unseen.len(),
     }
+}
+
+/// Completed points farther than this from the truth are not scored for their normal: the
+/// nearest true triangle would then belong to whatever part happens to be closest. Wider than
+/// the observed points' limit, since completed points stand millimetres off the truth.
+pub const COMPLETED_NORMAL_MAX_DISTANCE_M: f64 = 0.01;
+
+/// Angle between each completed point's normal and the outward normal of the true triangle
+/// its point projects onto, degrees, sorted ascending; completed points farther than
+/// [`COMPLETED_NORMAL_MAX_DISTANCE_M`] from `truth` (or all, for an unusable truth) are left
+/// out. The observed side is `fusion::metrics::normal_errors`.
+pub fn completed_normal_errors_deg(surface: &Surface, truth: &TriMesh) -> Vec<f64> {
+    let Ok(parry) = truth.to_parry() else {
+        return Vec::new();
+    };
+    let mut errors_deg: Vec<f64> = (0..surface.len())
+        .into_par_iter()
+        .filter(|&i| surface.origin[i] == PointOrigin::Completed)
+        .filter_map(|i| {
+            let (_, (triangle, _)) = parry.project_local_point_and_get_location_with_max_dist(
+                &surface.points[i],
+                false,
+                COMPLETED_NORMAL_MAX_DISTANCE_M,
+            )?;
+            let true_normal = truth.triangle_normal(triangle as usize);
+            let n = surface.normals[i];
+            let cos = n.dot(&true_normal) / (n.norm() * true_normal.norm());
+            cos.is_finite()
+                .then(|| cos.clamp(-1.0, 1.0).acos().to_degrees())
+        })
+        .collect();
+    errors_deg.sort_by(f64::total_cmp);
+    errors_deg
 }

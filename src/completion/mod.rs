@@ -202,17 +202,25 @@ pub fn complete(
     };
     let mut assembler = Assembler::new(observed, support, free_space, config);
     let mut applied = Vec::new();
+    // Revolved vertices may mark where the object touches the table; mirrored ones may not
+    // (see `support::close_base`).
+    let mut revolved: Vec<Point3> = Vec::new();
     for symmetry in &class.completion.symmetries {
         let link_name = format!("{} -> {}", symmetry.from, symmetry.to);
         let (added, note, axis) = match symmetry.kind {
-            SymmetryKind::Revolution => revolution::revolve(
-                &mut assembler,
-                observed,
-                keypoints,
-                symmetry,
-                support,
-                config,
-            ),
+            SymmetryKind::Revolution => {
+                let start = assembler.vertex_count();
+                let result = revolution::revolve(
+                    &mut assembler,
+                    observed,
+                    keypoints,
+                    symmetry,
+                    support,
+                    config,
+                );
+                revolved.extend_from_slice(assembler.vertices_since(start));
+                result
+            }
             SymmetryKind::Mirror => {
                 let (added, note) = mirror::reflect(
                     &mut assembler,
@@ -237,7 +245,7 @@ pub fn complete(
         });
     }
     if let Some(plane) = support {
-        let (added, note) = support::close_base(&mut assembler, observed, plane);
+        let (added, note) = support::close_base(&mut assembler, observed, &revolved, plane);
         applied.push(AppliedPrior {
             kind: "support_plane",
             link: String::new(),

@@ -1,7 +1,7 @@
 //! The support plane: each patch where the object touches the table is closed by a base on
 //! the plane, facing down.
 //!
-//! A patch is a cluster of the points within the contact band, linked when closer than
+//! A patch is a cluster of the observed (and revolved) points within the contact band, linked when closer than
 //! [`PATCH_LINK_M`], and its base is the cluster's convex hull. One hull over every contact
 //! would bridge the gaps under an arched object (a spatula touching the table with its blade
 //! and its handle's end) with a base that is not there.
@@ -91,20 +91,20 @@ fn inside_convex(hull: &[(f64, f64)], p: (f64, f64)) -> bool {
     })
 }
 
-/// Closes the footprint of `observed` and the completed surface so far on `plane`; returns
+/// Closes the footprint of `observed` and the `revolved` completion on `plane`; returns
 /// (triangles added, note).
 pub(super) fn close_base(
     assembler: &mut Assembler,
     observed: &TriMesh,
+    revolved: &[Point3],
     plane: &Plane,
 ) -> (usize, String) {
     let band = CONTACT_BAND_RADII * assembler.covered_radius_m();
-    let all: Vec<Point3> = observed
-        .vertices
-        .iter()
-        .chain(assembler.completed_vertices())
-        .copied()
-        .collect();
+    // What a camera saw near the table is a contact, and so is a revolved wall's foot (a
+    // cup's base ring from one view). A mirrored underside is not: it lands near the plane
+    // wherever the mirror plane is a few millimetres low (under a hammer's raised handle), and
+    // a footprint from it put a base up to a centimetre below the true surface.
+    let all: Vec<Point3> = observed.vertices.iter().chain(revolved).copied().collect();
     let lowest = all
         .iter()
         .map(|p| plane.signed_distance_m(p))

@@ -157,32 +157,58 @@ pub fn seen_by(frame: &Frame, p: &Point3, normal: &Vector3) -> bool {
 /// "true normal" would be that of whatever part happens to be nearest (a stray fragment).
 pub const NORMAL_MAX_DISTANCE_M: f64 = 0.004;
 
+/// Radius over which the truth's normal is averaged for [`NormalErrors::observed_smoothed_deg`]:
+/// one default voxel, the finest scale the fused field resolves.
+pub const TRUTH_NORMAL_RADIUS_M: f64 = 0.002;
+
 /// Angular error of recovered normals against the truth, observed points only.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct NormalErrors {
-    /// One angle per scored point, degrees, sorted ascending.
+    /// One angle per scored point against the normal of the true triangle it projects onto,
+    /// degrees, sorted ascending.
     pub observed_deg: Vec<f64>,
+    /// The same points against the area-weighted mean normal of the true triangles within
+    /// [`TRUTH_NORMAL_RADIUS_M`] of the projection that face the same side, degrees, sorted.
+    /// A scanned mesh is faceted (the YCB spoon's triangle normals scatter about 10° around
+    /// their 2 mm neighbourhood): against single facets the metric measures the scan.
+    pub observed_smoothed_deg: Vec<f64>,
     /// Points not scored: farther than [`NORMAL_MAX_DISTANCE_M`] from the truth, or whose
     /// projection on the truth no camera saw.
     pub skipped: usize,
 }
 
+/// The `q`-quantile (0 = smallest, 0.5 = median, 1 = largest) of sorted angles; NaN when
+/// there are none.
+pub fn quantile_deg(sorted_deg: &[f64], q: f64) -> f64 {
+    let n = sorted_deg.len();
+    if n == 0 || !q.is_finite() {
+        return f64::NAN;
+    }
+    let rank = (q.clamp(0.0, 1.0) * (n - 1) as f64).round() as usize;
+    sorted_deg[rank]
+}
+
 impl NormalErrors {
-    /// The `q`-quantile (0 = smallest, 0.5 = median, 1 = largest) of the observed errors,
-    /// degrees; NaN when nothing was scored.
+    /// The `q`-quantile of the errors against single true triangles, degrees.
     pub fn quantile_deg(&self, q: f64) -> f64 {
-        let n = self.observed_deg.len();
-        if n == 0 || !q.is_finite() {
-            return f64::NAN;
-        }
-        let rank = (q.clamp(0.0, 1.0) * (n - 1) as f64).round() as usize;
-        self.observed_deg[rank]
+        quantile_deg(&self.observed_deg, q)
     }
 
-    /// Median error, degrees.
+    /// Median error against single true triangles, degrees.
     pub fn median_deg(&self) -> f64 {
         self.quantile_deg(0.5)
     }
+
+    /// Median error against the truth's normal averaged over [`TRUTH_NORMAL_RADIUS_M`].
+    pub fn smoothed_median_deg(&self) -> f64 {
+        quantile_deg(&self.observed_smoothed_deg, 0.5)
+    }
+}
+
+fn angle_deg(a: &Vector3, b: &Vector3) -> Option<f64> {
+    let cos = a.dot(b) / (a.norm() * b.norm());
+    cos.is_finite()
+        .then(|| cos.clamp(-1.0, 1.0).acos().to_degrees())
 }
 
 /// Angle between each recovered normal of `surface` and the outward normal of the triangle of
@@ -192,10 +218,24 @@ pub fn normal_errors(surface: &Surface, truth: &TriMesh, frames: &[Frame]) -> No
     let Ok(parry) = truth.to_parry() else {
         return NormalErrors {
             observed_deg: Vec::new(),
+            observed_smoothed_deg: Vec::new(),
             skipped: surface.len(),
         };
     };
-    let scored: Vec<Option<f64>> = surface
+    let centroids: Vec<Point3> = (0..truth.triangles.len())
+        .map(|t| {
+            let [a, b, c] = truth.corners(t);
+            Point3::from((a.coords + b.coords + c.coords) / 3.0)
+        })
+        .collect();
+    let areas_m2: Vec<f64> = (0..truth.triangles.len())
+        .map(|t| {
+            let [a, b, c] = truth.corners(t);
+            (b - a).cross(&(c - a)).norm() * 0.5
+        })
+        .collect();
+    let centroid_index = PointIndex::new(&centroids);
+    let scored: Vec<Option<(f64, f64)>> = surface
         .points
         .par_iter()
         .zip(surface.normals.par_iter())
@@ -213,15 +253,24 @@ pub fn normal_errors(surface: &Surface, truth: &TriMesh, frames: &[Frame]) -> No
             {
                 return None;
             }
-            let cos = n.dot(&true_normal) / (n.norm() * true_normal.norm());
-            cos.is_finite()
-                .then(|| cos.clamp(-1.0, 1.0).acos().to_degrees())
+            let smoothed = centroid_index
+                .within(&projection.point, TRUTH_NORMAL_RADIUS_M)
+                .into_iter()
+                .map(|(t, _)| (truth.triangle_normal(t), areas_m2[t]))
+                .filter(|(normal, _)| normal.dot(&true_normal) > 0.0)
+                .fold(true_normal * 1e-12, |sum, (normal, area)| {
+                    sum + normal * area
+                });
+            Some((angle_deg(n, &true_normal)?, angle_deg(n, &smoothed)?))
         })
         .collect();
-    let mut observed_deg: Vec<f64> = scored.iter().flatten().copied().collect();
+    let mut observed_deg: Vec<f64> = scored.iter().flatten().map(|s| s.0).collect();
+    let mut observed_smoothed_deg: Vec<f64> = scored.iter().flatten().map(|s| s.1).collect();
     observed_deg.sort_by(f64::total_cmp);
+    observed_smoothed_deg.sort_by(f64::total_cmp);
     NormalErrors {
         skipped: surface.len() - observed_deg.len(),
         observed_deg,
+        observed_smoothed_deg,
     }
 }

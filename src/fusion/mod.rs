@@ -92,9 +92,9 @@ impl Default for FusionConfig {
     /// 2 mm voxels for tabletop objects; truncation 3 voxels (6 mm). The truncation must
     /// exceed the depth noise (≈ 0.4 mm at 0.5 m; ≈ 10 mm at 70° incidence and more beyond,
     /// but those pixels weigh little in eq. 1) and a couple of voxels so marching
-    /// cubes sees the zero crossing; it must stay below the thickness of thin parts (a
-    /// spoon handle, a dustpan's pan, a cup's wall) because a view's band behind the
-    /// surface overwrites the other side's free space. Free space is marked 3 cm beyond
+    /// cubes sees the zero crossing. Behind the surface the band is shallower (1.5 voxels,
+    /// or 3 σ of a noisy pixel; `updater.rs`), since a band deeper than a thin part (a spoon
+    /// handle, a dustpan's pan, a cup's wall) overwrites the other side's free space. Free space is marked 3 cm beyond
     /// the band: the planner reads unknown space within 1 cm of a surface as possibly solid,
     /// and 3 cm along a ray is still 1 cm along the normal at 70° incidence.
     fn default() -> Self {

@@ -7,6 +7,21 @@ use super::FusionConfig;
 use crate::camera::Frame;
 use rayon::prelude::*;
 
+/// The band a measurement updates behind its surface is at least this many voxels deep, so
+/// marching cubes always finds the zero crossing between two updated voxels.
+///
+/// Departure from the symmetric `±truncation` band of eq. 1's usual implementations (Open3D's
+/// among them): a view's band behind a thin wall (a cup's wall seen from inside, a spoon's
+/// bowl) reaches through it into the free space on the far side and drags that side's zero
+/// crossing outward, by up to the truncation minus the wall's thickness. On the YCB mug the
+/// symmetric 6 mm band put a third of the observed points 2–5 mm outside the true wall, with
+/// exact depth as well as with noise.
+const BEHIND_MIN_VOXELS: f32 = 1.5;
+
+/// … and this many of the pixel's depth standard deviations (eq. 9) deep, up to the
+/// truncation: a grazing pixel's noise spans more than the minimum band.
+const BEHIND_SIGMAS: f32 = 3.0;
+
 /// Everything the per-block update needs from one frame, in f32 camera-space form.
 pub(super) struct Updater<'a> {
     /// Rows of camera_from_world rotation, scaled by the voxel size.
@@ -19,6 +34,8 @@ pub(super) struct Updater<'a> {
     width: i32,
     height: i32,
     truncation_m: f32,
+    /// Voxel edge, metres.
+    voxel_m: f32,
     min_depth_m: f32,
     max_depth_m: f32,
     depth_m: &'a [f32],
@@ -59,6 +76,7 @@ impl<'a> Updater<'a> {
             width: k.width as i32,
             height: k.height as i32,
             truncation_m: config.truncation_m as f32,
+            voxel_m: v as f32,
             min_depth_m: config.min_depth_m as f32,
             max_depth_m: config.max_depth_m as f32,
             depth_m: &frame.depth.depth_m,
@@ -119,12 +137,17 @@ impl<'a> Updater<'a> {
         }
     }
 
-    /// Eq. 1 for every voxel of one block that projects onto a usable pixel; voxels more
-    /// than the truncation in front of any measured depth (object or not) are marked seen
-    /// free as well.
+    /// Eq. 1 for every voxel of one block that projects onto a usable pixel, from the
+    /// truncation in front of the measured depth to the behind band ([`BEHIND_MIN_VOXELS`],
+    /// [`BEHIND_SIGMAS`]) after it; voxels more than the truncation in front of any measured
+    /// depth (object or not) are marked seen free as well.
     pub(super) fn update_block(&self, key: BlockKey, block: &mut Block) {
         let trunc = self.truncation_m;
         let variance_m2 = self.variance_m2;
+        let min_behind_m = BEHIND_MIN_VOXELS * self.voxel_m;
+        // A band at least as deep as the measurement's own noise: a shallower one would drop
+        // the far tail of a noisy pixel's errors and bias the mean toward the camera.
+        let behind_m = |var: f32| (BEHIND_SIGMAS * var.sqrt()).clamp(min_behind_m, trunc);
         let Block { voxels, seen_free } = block;
         self.for_each_voxel(key, |i, pixel, depth, z| {
             let sdf = depth - z;
@@ -132,7 +155,7 @@ impl<'a> Updater<'a> {
                 seen_free[i / 64] |= 1 << (i % 64);
             }
             let sensor_var = variance_m2[pixel];
-            if sensor_var.is_nan() || sdf < -trunc {
+            if sensor_var.is_nan() || sdf < -behind_m(sensor_var) {
                 return;
             }
             let measured = sdf.min(trunc);

@@ -33,9 +33,11 @@ pub const COLLINEAR_SIN: f64 = 0.05;
 pub const SIGN_MARGIN: f64 = 0.05;
 /// Below this anisotropy a principal-axes frame's roll about x is set by noise, not shape.
 pub const MIN_ANISOTROPY: f64 = 0.1;
-/// Distances to two links closer than this count as a tie (metres). Points beyond a shared
-/// endpoint are exactly as far from both links, and rounding must not decide between them.
-pub const LINK_TIE_TOLERANCE_M: f64 = 1e-9;
+/// Distances to two links closer than this fraction of the nearer one count as a tie. Points
+/// beyond a shared endpoint are exactly as far from both links, and rounding must not decide
+/// between them. Relative, not in metres, so that scaling the scene (H3) cannot turn a tie
+/// into a choice: an absolute tolerance took one link at one scale and the other at 1.2×.
+pub const LINK_TIE_TOLERANCE: f64 = 1e-9;
 
 /// How a frame's y/z axes were fixed.
 #[derive(Debug, Clone, PartialEq)]
@@ -275,7 +277,7 @@ pub fn distance_to_segment_m(p: &Point3, a: &Point3, b: &Point3) -> f64 {
 
 /// The index in `class.links` of the link nearest to `p` (distance to its segment) among the
 /// links whose two keypoints are present, with that distance. Ties (within
-/// [`LINK_TIE_TOLERANCE_M`]) go to the earlier link, so the order of `class.links` is their
+/// [`LINK_TIE_TOLERANCE`] of the distance) go to the earlier link, so the order of `class.links` is their
 /// priority: a point beyond an endpoint two links share (a cup's base below `bottom`, a
 /// hammer's claw beyond `handle_end`) belongs to the link listed first, whatever the
 /// rounding. `None` if no link has both keypoints.
@@ -290,7 +292,7 @@ pub fn nearest_link(class: &ClassDef, keypoints: &Keypoints3d, p: &Point3) -> Op
             Some((i, distance_to_segment_m(p, a, b)))
         })
         .fold(None, |best: Option<(usize, f64)>, (i, d)| match best {
-            Some((_, best_d)) if d >= best_d - LINK_TIE_TOLERANCE_M => best,
+            Some((_, best_d)) if d >= best_d * (1.0 - LINK_TIE_TOLERANCE) => best,
             _ => Some((i, d)),
         })
 }

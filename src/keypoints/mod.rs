@@ -32,8 +32,7 @@ pub use class_def::{
 };
 pub use densities::PartDensities;
 pub use frame::{
-    distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame,
-    LINK_TIE_TOLERANCE_M,
+    distance_to_segment_m, link_frame, nearest_link, FrameBasis, KeypointFrame, LINK_TIE_TOLERANCE,
 };
 pub use lift::{lift_single_view, LiftConfig};
 pub use triangulate::{triangulate, Triangulation, TriangulationConfig};
