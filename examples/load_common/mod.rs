@@ -2,6 +2,9 @@
 //! loopback ports, the rendered frames every session streams, one full session as a robot
 //! would run it, and the figures both print.
 
+// Each example that includes this module uses its own part of it.
+#![allow(dead_code)]
+
 use keygrasp::service::convert::frame_to_pb;
 use keygrasp::service::errors::ServiceError;
 use keygrasp::service::proto::v1 as pb;
@@ -38,6 +41,23 @@ pub async fn start_server(mut config: ServiceConfig) -> anyhow::Result<LocalServ
 /// The four simulated views of instance 1 of `class` at `width` pixels, as gRPC frames,
 /// with the image size.
 pub fn rendered_frames(class: &str, width: u32) -> anyhow::Result<(Vec<pb::Frame>, (u32, u32))> {
+    let (frames, size) = render(class, width)?;
+    let frames = frames
+        .iter()
+        .map(|f| frame_to_pb(f, &Default::default(), true))
+        .collect();
+    Ok((frames, size))
+}
+
+/// The same views as [`rendered_frames`], as the core's frames (no gRPC in between).
+pub fn rendered_frame_values(
+    class: &str,
+    width: u32,
+) -> anyhow::Result<Vec<keygrasp::camera::Frame>> {
+    Ok(render(class, width)?.0)
+}
+
+fn render(class: &str, width: u32) -> anyhow::Result<(Vec<keygrasp::camera::Frame>, (u32, u32))> {
     let spec = keygrasp::sim::SceneSpec {
         class: class.into(),
         instance: 1,
@@ -50,13 +70,10 @@ pub fn rendered_frames(class: &str, width: u32) -> anyhow::Result<(Vec<pb::Frame
         ..keygrasp::sim::RenderConfig::default()
     };
     let scene = keygrasp::sim::render_scene(&spec, &render)?;
-    let frames = scene
-        .capture
-        .frames
-        .iter()
-        .map(|f| frame_to_pb(f, &Default::default(), true))
-        .collect();
-    Ok((frames, (render.intrinsics.width, render.intrinsics.height)))
+    Ok((
+        scene.capture.frames,
+        (render.intrinsics.width, render.intrinsics.height),
+    ))
 }
 
 /// What one session cost: client-side milliseconds per RPC and the server's stage timings.

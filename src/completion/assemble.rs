@@ -5,7 +5,7 @@
 use super::{CompletionConfig, FreeSpace};
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::variation::surface_variation;
-use crate::geometry::{Plane, Point3, PointOrigin, Surface, TriMesh};
+use crate::geometry::{Plane, Point3, PointOrigin, Surface, TriMesh, Vector3};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rustc_hash::FxHashMap;
@@ -15,12 +15,17 @@ const MAX_POINTS: usize = 200_000;
 /// A predicted vertex this far below the support plane means the prediction went through
 /// the table (more than the fused surface's own noise there), metres.
 const BELOW_TABLE_TOLERANCE_M: f64 = 0.001;
+/// How far the coverage bitmap's box reaches beyond the observed surface's (and the covered
+/// radius), metres; beyond it the hash grid alone answers.
+const SURE_BOX_MARGIN_M: f64 = 0.01;
 
 /// Points on a hash grid whose cell is the covered radius, so "is anything within r" looks at
-/// 27 cells.
+/// 27 cells; in front of it, a dense bitmap ([`SureCover`]) that answers most covered
+/// queries with one bit.
 struct Occupancy {
     radius_m: f64,
     cells: FxHashMap<[i64; 3], Vec<Point3>>,
+    sure: Option<SureCover>,
 }
 
 impl Occupancy {
@@ -28,6 +33,15 @@ impl Occupancy {
         Occupancy {
             radius_m,
             cells: FxHashMap::default(),
+            sure: None,
+        }
+    }
+
+    /// With the bitmap of [`SureCover`] over the box `lo`–`hi` (where most queries fall).
+    fn with_sure_box(radius_m: f64, lo: Point3, hi: Point3) -> Self {
+        Occupancy {
+            sure: SureCover::new(radius_m, lo, hi),
+            ..Occupancy::new(radius_m)
         }
     }
 
@@ -42,9 +56,23 @@ impl Occupancy {
     fn insert(&mut self, p: Point3) {
         let key = self.key(&p);
         self.cells.entry(key).or_default().push(p);
+        if let Some(sure) = &mut self.sure {
+            sure.insert(&p);
+        }
     }
 
+    #[cfg(test)]
     fn covered(&self, p: &Point3) -> bool {
+        self.surely_covered(p) || self.covered_by_points(p)
+    }
+
+    /// True when the bitmap proves `p` covered (false says nothing).
+    fn surely_covered(&self, p: &Point3) -> bool {
+        self.sure.as_ref().is_some_and(|sure| sure.covered(p))
+    }
+
+    /// The exact test on the hash grid's points.
+    fn covered_by_points(&self, p: &Point3) -> bool {
         let [x, y, z] = self.key(p);
         let r2 = self.radius_m * self.radius_m;
         // Nearest cells first: a covered point is most often covered from its own cell.
@@ -52,6 +80,127 @@ impl Occupancy {
             self.cells
                 .get(&[x + dx, y + dy, z + dz])
                 .is_some_and(|cell| cell.iter().any(|q| (q - p).norm_squared() <= r2))
+        })
+    }
+}
+
+/// Most cells of a [`SureCover`] bitmap (8 MB of bits); a larger box goes without one.
+const MAX_SURE_CELLS: usize = 1 << 26;
+
+/// A dense bitmap of cells a quarter of the covered radius wide, over a box: a cell's bit is
+/// set once an inserted point lies in a cell close enough that every point of the one cell
+/// is within the radius of every point of the other. A set bit therefore proves "covered"
+/// (the hash grid would find that point); a clear bit proves nothing and the exact test
+/// runs. The answers are exactly the hash grid's, most of them from one bit.
+struct SureCover {
+    lo: Point3,
+    inv_cell_m: f64,
+    dims: [usize; 3],
+    bits: Vec<u64>,
+    /// [`SURE_OFFSETS`] as steps in `bits`' linear index.
+    linear_offsets: [isize; 57],
+}
+
+/// Cell offsets d with Σ (|d_i| + 1)² < 16: two points in cells this far apart (cell side
+/// r / 4) are less than r apart, with room to spare for rounding in the cell index.
+const SURE_OFFSETS: [[i64; 3]; 57] = {
+    let mut offsets = [[0i64; 3]; 57];
+    let mut n = 0;
+    let mut i = 0;
+    while i < 125 {
+        let d = [i / 25 - 2, (i / 5) % 5 - 2, i % 5 - 2];
+        if reach(d[0]) + reach(d[1]) + reach(d[2]) < 16 {
+            offsets[n] = d;
+            n += 1;
+        }
+        i += 1;
+    }
+    offsets
+};
+
+/// (|c| + 1)²: how far, in squared cell sides, two points can be along an axis on which
+/// their cells are `c` apart.
+const fn reach(c: i64) -> i64 {
+    (c.abs() + 1) * (c.abs() + 1)
+}
+
+impl SureCover {
+    /// `None` when the box is empty, not finite or would need more than
+    /// [`MAX_SURE_CELLS`] cells.
+    fn new(radius_m: f64, lo: Point3, hi: Point3) -> Option<Self> {
+        let inv_cell_m = 4.0 / radius_m;
+        let mut dims = [0usize; 3];
+        for a in 0..3 {
+            let span = (hi[a] - lo[a]) * inv_cell_m;
+            if !(span.is_finite() && span >= 0.0 && span < MAX_SURE_CELLS as f64) {
+                return None;
+            }
+            dims[a] = span as usize + 1;
+        }
+        let cells = dims[0].checked_mul(dims[1])?.checked_mul(dims[2])?;
+        if cells > MAX_SURE_CELLS || !inv_cell_m.is_finite() {
+            return None;
+        }
+        let (sy, sz) = (dims[1] * dims[2], dims[2]);
+        let linear_offsets = SURE_OFFSETS.map(|[dx, dy, dz]| {
+            dx as isize * sy as isize + dy as isize * sz as isize + dz as isize
+        });
+        Some(SureCover {
+            lo,
+            inv_cell_m,
+            dims,
+            bits: vec![0; cells.div_ceil(64)],
+            linear_offsets,
+        })
+    }
+
+    /// The cell of `p`, `None` outside the box (or not finite). Truncation is the floor
+    /// here: the scaled coordinates are checked non-negative first.
+    fn cell(&self, p: &Point3) -> Option<[usize; 3]> {
+        let mut cell = [0usize; 3];
+        for a in 0..3 {
+            let t = (p[a] - self.lo[a]) * self.inv_cell_m;
+            // Also false for NaN.
+            if !(t >= 0.0 && t < self.dims[a] as f64) {
+                return None;
+            }
+            cell[a] = (t as usize).min(self.dims[a] - 1);
+        }
+        Some(cell)
+    }
+
+    fn linear(&self, c: [usize; 3]) -> usize {
+        (c[0] * self.dims[1] + c[1]) * self.dims[2] + c[2]
+    }
+
+    fn set(&mut self, i: usize) {
+        self.bits[i / 64] |= 1 << (i % 64);
+    }
+
+    fn insert(&mut self, p: &Point3) {
+        let Some(c) = self.cell(p) else {
+            return;
+        };
+        let interior = (0..3).all(|a| c[a] >= 2 && c[a] + 2 < self.dims[a]);
+        if interior {
+            let base = self.linear(c) as isize;
+            for k in 0..self.linear_offsets.len() {
+                self.set((base + self.linear_offsets[k]) as usize);
+            }
+            return;
+        }
+        for [dx, dy, dz] in SURE_OFFSETS {
+            let n = [c[0] as i64 + dx, c[1] as i64 + dy, c[2] as i64 + dz];
+            if (0..3).all(|a| n[a] >= 0 && (n[a] as usize) < self.dims[a]) {
+                self.set(self.linear(n.map(|v| v as usize)));
+            }
+        }
+    }
+
+    fn covered(&self, p: &Point3) -> bool {
+        self.cell(p).is_some_and(|c| {
+            let i = self.linear(c);
+            self.bits[i / 64] & (1 << (i % 64)) != 0
         })
     }
 }
@@ -96,7 +245,16 @@ impl<'a> Assembler<'a> {
         config: &CompletionConfig,
     ) -> Self {
         let edge_m = median_edge_m(observed);
-        let mut occupancy = Occupancy::new(config.covered_factor * edge_m);
+        let radius_m = config.covered_factor * edge_m;
+        // Predictions land on and around the observed surface: its box, widened by what a
+        // revolution can add beyond it, holds most coverage queries.
+        let mut occupancy = match bounding_box(&observed.vertices) {
+            Some((lo, hi)) => {
+                let pad = Vector3::repeat(radius_m + SURE_BOX_MARGIN_M);
+                Occupancy::with_sure_box(radius_m, lo - pad, hi + pad)
+            }
+            None => Occupancy::new(radius_m),
+        };
         for v in &observed.vertices {
             occupancy.insert(*v);
         }
@@ -134,8 +292,14 @@ impl<'a> Assembler<'a> {
                     self.free_space
                         .is_some_and(|space| space.is_observed_free(&centroid))
                 };
-                // Cheapest test first: most rotated copies land on surface already there.
-                finite() && above() && !self.occupancy.covered(&centroid) && !free()
+                // Cheapest test first: most rotated copies land on surface already there,
+                // and the bitmap says so with one bit. The tests have no side effects, so
+                // their order does not change which triangles are kept.
+                !self.occupancy.surely_covered(&centroid)
+                    && finite()
+                    && above()
+                    && !self.occupancy.covered_by_points(&centroid)
+                    && !free()
             })
             .collect();
         for tri in &keep {
@@ -163,6 +327,15 @@ impl<'a> Assembler<'a> {
             triangles: self.triangles,
         }
     }
+}
+
+/// Box of the finite points, `None` when there is none.
+fn bounding_box(points: &[Point3]) -> Option<(Point3, Point3)> {
+    let mut finite = points
+        .iter()
+        .filter(|p| p.coords.iter().all(|c| c.is_finite()));
+    let first = *finite.next()?;
+    Some(finite.fold((first, first), |(lo, hi), p| (lo.inf(p), hi.sup(p))))
 }
 
 /// Median edge length of a mesh, metres (1 mm if it has no usable edge).
@@ -255,6 +428,67 @@ mod tests {
         assert!(!occupancy.covered(&Point3::new(0.0101, 0.0035, 0.0)));
         // Across a cell corner: found through a corner neighbour.
         assert!(occupancy.covered(&Point3::new(0.0085, -0.0008, -0.0008)));
+    }
+
+    #[test]
+    fn the_bitmap_gives_the_hash_grids_answers_and_most_of_them_alone() {
+        use rand::Rng;
+        let radius = 0.0024;
+        let mut rng = ChaCha8Rng::seed_from_u64(7);
+        let lo = Point3::new(-0.05, -0.05, 0.0);
+        let hi = Point3::new(0.05, 0.05, 0.1);
+        let mut exact = Occupancy::new(radius);
+        let mut fast = Occupancy::with_sure_box(radius, lo, hi);
+        // Points on a cylinder wall, as a cup's observed vertices are.
+        for _ in 0..20_000 {
+            let (t, z): (f64, f64) = (rng.random_range(0.0..6.28), rng.random_range(0.0..0.1));
+            let p = Point3::new(0.04 * t.cos(), 0.04 * t.sin(), z);
+            exact.insert(p);
+            fast.insert(p);
+        }
+        let (mut covered, mut by_bit) = (0, 0);
+        for _ in 0..50_000 {
+            // Near the wall (rotated copies), and anywhere, some outside the box.
+            let (t, z): (f64, f64) = (rng.random_range(0.0..6.28), rng.random_range(-0.01..0.11));
+            let r = 0.04 + rng.random_range(-0.006..0.006);
+            let near = Point3::new(r * t.cos(), r * t.sin(), z);
+            let far = Point3::new(
+                rng.random_range(-0.07..0.07),
+                rng.random_range(-0.07..0.07),
+                rng.random_range(-0.02..0.12),
+            );
+            for p in [near, far] {
+                assert_eq!(fast.covered(&p), exact.covered(&p), "{p:?}");
+                if exact.covered(&p) {
+                    covered += 1;
+                    by_bit += fast.sure.as_ref().is_some_and(|s| s.covered(&p)) as usize;
+                }
+            }
+        }
+        assert!(covered > 10_000, "{covered}");
+        assert!(by_bit * 2 > covered, "{by_bit} of {covered} by the bitmap");
+    }
+
+    #[test]
+    fn a_set_bit_is_never_farther_than_the_radius_from_a_point() {
+        let radius = 0.003;
+        let mut sure = SureCover::new(radius, Point3::origin(), Point3::new(0.03, 0.03, 0.03))
+            .expect("small box");
+        let q = Point3::new(0.0151, 0.0149, 0.0150);
+        sure.insert(&q);
+        let step = radius / 40.0;
+        for i in 0..80 {
+            for j in 0..80 {
+                for k in 0..80 {
+                    let p =
+                        q + Vector3::new(i as f64 - 40.0, j as f64 - 40.0, k as f64 - 40.0) * step;
+                    if sure.covered(&p) {
+                        assert!((p - q).norm() <= radius, "{p:?}");
+                    }
+                }
+            }
+        }
+        assert!(sure.covered(&q));
     }
 
     #[test]

@@ -81,7 +81,18 @@ impl PsdfGrid {
         let mut samples = Vec::with_capacity(64);
         for z in lo[2]..=hi[2] {
             for y in lo[1]..=hi[1] {
-                for x in lo[0]..=hi[0] {
+                // Only the x span of the ball's chord on this row (widened by a voxel, so
+                // the exact test below decides the rim as before).
+                let (oy, oz) = (y as f64 - q.y, z as f64 - q.z);
+                let rest = r2 - (oy * oy + oz * oz);
+                if rest < -1.0 {
+                    continue;
+                }
+                let half = rest.max(0.0).sqrt();
+                // Truncation, two voxels wide of the floor and ceiling either way.
+                let x_lo = lo[0].max((q.x - half) as i32 - 2);
+                let x_hi = hi[0].min((q.x + half) as i32 + 2);
+                for x in x_lo..=x_hi {
                     let offset = Vector3::new(x as f64 - q.x, y as f64 - q.y, z as f64 - q.z);
                     let d2 = offset.norm_squared();
                     if d2 > r2 {
@@ -132,12 +143,19 @@ fn solve(samples: &[Sample]) -> Option<(f64, Vector3)> {
     if samples.len() < MIN_VOXELS {
         return None;
     }
+    // Only the lower triangle: the Cholesky factorisation reads nothing else. Each entry
+    // is summed as (w·rᵢ)·rⱼ, the order of the full outer product, so the fit is the same.
     let mut normal_matrix = Matrix4::<f64>::zeros();
     let mut rhs = Vector4::<f64>::zeros();
     for s in samples {
-        let row = Vector4::new(1.0, s.offset_m.x, s.offset_m.y, s.offset_m.z);
-        normal_matrix += s.weight * row * row.transpose();
-        rhs += s.weight * s.mean_m * row;
+        let row = [1.0, s.offset_m.x, s.offset_m.y, s.offset_m.z];
+        for i in 0..4 {
+            let weighted = s.weight * row[i];
+            for j in 0..=i {
+                normal_matrix[(i, j)] += weighted * row[j];
+            }
+        }
+        rhs += s.weight * s.mean_m * Vector4::from(row);
     }
     let solution = normal_matrix.cholesky()?.solve(&rhs);
     solution.iter().all(|c| c.is_finite()).then(|| {

@@ -90,13 +90,8 @@ impl ClosingMesh {
 /// The walls from the lower rims of `mesh` down to `table`, as a mesh of their own. Empty for
 /// a closed mesh.
 pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
-    // Every directed edge, sorted: an edge a → b is on a boundary when b → a is absent.
-    let mut directed: Vec<(u32, u32)> = mesh
-        .triangles
-        .iter()
-        .flat_map(|tri| (0..3).map(move |k| (tri[k], tri[(k + 1) % 3])))
-        .collect();
-    directed.sort_unstable();
+    // An edge a → b is on a boundary when b → a is absent.
+    let directed = DirectedEdges::new(mesh);
     let down = -table.normal.into_inner();
     let index = PointIndex::new(&mesh.vertices);
     let height = |p: &Point3| table.signed_distance_m(p);
@@ -135,7 +130,7 @@ pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
     for tri in &mesh.triangles {
         for k in 0..3 {
             let (a, b, c) = (tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]);
-            if directed.binary_search(&(b, a)).is_ok() {
+            if directed.contains(b, a) {
                 continue; // an interior edge
             }
             let edge_height_m = (vertex_height(a) + vertex_height(b)) / 2.0;
@@ -157,6 +152,45 @@ pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
     TriMesh {
         vertices,
         triangles,
+    }
+}
+
+/// Every directed edge of a mesh's triangles, grouped by first vertex (compressed rows): a
+/// lookup scans the few edges that leave one vertex.
+struct DirectedEdges {
+    /// Edges leaving vertex `v` are `to[start[v]..start[v + 1]]`.
+    start: Vec<u32>,
+    to: Vec<u32>,
+}
+
+impl DirectedEdges {
+    fn new(mesh: &TriMesh) -> Self {
+        let n = mesh.vertices.len();
+        let mut start = vec![0u32; n + 1];
+        for tri in &mesh.triangles {
+            for &a in tri {
+                start[a as usize + 1] += 1;
+            }
+        }
+        for v in 0..n {
+            start[v + 1] += start[v];
+        }
+        let mut next = start.clone();
+        let mut to = vec![0u32; start[n] as usize];
+        for tri in &mesh.triangles {
+            for k in 0..3 {
+                let a = tri[k] as usize;
+                to[next[a] as usize] = tri[(k + 1) % 3];
+                next[a] += 1;
+            }
+        }
+        DirectedEdges { start, to }
+    }
+
+    /// True when some triangle has the edge a → b.
+    fn contains(&self, a: u32, b: u32) -> bool {
+        let a = a as usize;
+        self.to[self.start[a] as usize..self.start[a + 1] as usize].contains(&b)
     }
 }
 

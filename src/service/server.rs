@@ -78,7 +78,7 @@ pub async fn run_app(
             tonic::transport::server::TcpIncoming::from(grpc_listener).with_nodelay(Some(true)),
             stopped(stop_rx.clone()),
         );
-    let http = axum::serve(http_listener, http::router(app.clone()))
+    let http = axum::serve(with_nodelay(http_listener), http::router(app.clone()))
         .with_graceful_shutdown(stopped(stop_rx.clone()));
 
     let sweeper = spawn_sweeper(app.clone(), stop_rx.clone());
@@ -207,4 +207,46 @@ fn malformed_is_invalid_argument<B>(
         headers.insert("grpc-status", hyper_http::HeaderValue::from_static("3"));
     }
     response
+}
+
+/// The HTTP listener with TCP_NODELAY set on every connection it accepts, as the gRPC
+/// listener has: a reply written in two segments (headers, then a body such as a plan's
+/// surface) would otherwise wait for the client's delayed ACK before its second part left.
+fn with_nodelay(
+    listener: TcpListener,
+) -> impl axum::serve::Listener<Io = tokio::net::TcpStream, Addr = std::net::SocketAddr> {
+    use axum::serve::ListenerExt;
+    listener.tap_io(|tcp| {
+        if let Err(err) = tcp.set_nodelay(true) {
+            tracing::debug!(error = %err, "cannot set TCP_NODELAY on an HTTP connection");
+        }
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use axum::serve::Listener;
+
+    /// Accepts one loopback connection on `listener` and says whether it has TCP_NODELAY.
+    async fn accepted_nodelay<L>(mut listener: L, addr: std::net::SocketAddr) -> bool
+    where
+        L: Listener<Io = tokio::net::TcpStream>,
+    {
+        let client = tokio::spawn(tokio::net::TcpStream::connect(addr));
+        let (stream, _) = listener.accept().await;
+        let _client = client.await.expect("client task").expect("connect");
+        stream.nodelay().expect("read TCP_NODELAY")
+    }
+
+    #[tokio::test]
+    async fn http_connections_are_accepted_with_nodelay() {
+        let plain = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = plain.local_addr().expect("address");
+        // Without the wrapper the kernel's default (Nagle on) is what a connection gets.
+        assert!(!accepted_nodelay(plain, addr).await);
+        let wrapped = TcpListener::bind("127.0.0.1:0").await.expect("bind");
+        let addr = wrapped.local_addr().expect("address");
+        assert!(accepted_nodelay(with_nodelay(wrapped), addr).await);
+    }
 }
