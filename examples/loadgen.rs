@@ -12,6 +12,7 @@
 //! the mean of each planning stage the server reports in `timings_ms`.
 
 #[path = "load_common/mod.rs"]
+#[allow(dead_code)] // the core frames are session_cost's
 mod load_common;
 
 use keygrasp::service::proto::v1::grasp_planner_client::GraspPlannerClient;

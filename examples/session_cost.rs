@@ -13,6 +13,7 @@
 //! planner; and the first plan's grasps, so two builds can be checked to plan the same thing.
 
 #[path = "load_common/mod.rs"]
+#[allow(dead_code)] // no server here: only the rendered frames are used
 mod load_common;
 
 use keygrasp::fusion::FusionConfig;

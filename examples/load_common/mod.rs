@@ -2,9 +2,6 @@
 //! loopback ports, the rendered frames every session streams, one full session as a robot
 //! would run it, and the figures both print.
 
-// Each example that includes this module uses its own part of it.
-#![allow(dead_code)]
-
 use keygrasp::service::convert::frame_to_pb;
 use keygrasp::service::errors::ServiceError;
 use keygrasp::service::proto::v1 as pb;

@@ -441,7 +441,10 @@ mod tests {
         let mut fast = Occupancy::with_sure_box(radius, lo, hi);
         // Points on a cylinder wall, as a cup's observed vertices are.
         for _ in 0..20_000 {
-            let (t, z): (f64, f64) = (rng.random_range(0.0..6.28), rng.random_range(0.0..0.1));
+            let (t, z): (f64, f64) = (
+                rng.random_range(0.0..std::f64::consts::TAU),
+                rng.random_range(0.0..0.1),
+            );
             let p = Point3::new(0.04 * t.cos(), 0.04 * t.sin(), z);
             exact.insert(p);
             fast.insert(p);
@@ -449,7 +452,10 @@ mod tests {
         let (mut covered, mut by_bit) = (0, 0);
         for _ in 0..50_000 {
             // Near the wall (rotated copies), and anywhere, some outside the box.
-            let (t, z): (f64, f64) = (rng.random_range(0.0..6.28), rng.random_range(-0.01..0.11));
+            let (t, z): (f64, f64) = (
+                rng.random_range(0.0..std::f64::consts::TAU),
+                rng.random_range(-0.01..0.11),
+            );
             let r = 0.04 + rng.random_range(-0.006..0.006);
             let near = Point3::new(r * t.cos(), r * t.sin(), z);
             let far = Point3::new(
