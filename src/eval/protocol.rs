@@ -71,6 +71,10 @@ pub struct ModelTrial {
     pub model_id: Option<String>,
     /// Why the planner gave nothing, if it did.
     pub planning_failure: Option<String>,
+    /// The planner's estimate of the object's mass (P4's), kg, when it had a volume to weigh:
+    /// set beside the judge's true mass (`verdict.mass_kg`) it tells a refusal by a wrong
+    /// weight from one by a grasp that truly cannot hold.
+    pub estimated_mass_kg: Option<f64>,
     /// The best grasp as judged (TCP pose and opening), if there was one: enough to replay
     /// it in either judge on the trial's ground truth.
     pub grasp: Option<JudgedGrasp>,
@@ -298,6 +302,7 @@ impl Bench<'_> {
                 model: kind.label(),
                 model_id: resolved.as_ref().map(|r| r.model_id()),
                 planning_failure: None,
+                estimated_mass_kg: None,
                 grasp: None,
                 verdict: None,
                 stable: false,
@@ -323,18 +328,23 @@ impl Bench<'_> {
                     trial.planning_failure = Some(e);
                     None
                 }
-                Ok(r) => match r.output.grasps.first() {
-                    None => {
-                        trial.planning_failure = Some(match &r.output.refusal {
-                            Some(refusal) => {
-                                format!("refused ({}): {}", refusal.reason.key(), refusal.message)
-                            }
-                            None => format!("no grasp (dropped: {:?})", r.output.dropped),
-                        });
-                        None
+                Ok(r) => {
+                    trial.estimated_mass_kg = r.output.mass.map(|m| m.mass_kg);
+                    match r.output.grasps.first() {
+                        None => {
+                            trial.planning_failure = Some(match &r.output.refusal {
+                                Some(refusal) => format!(
+                                    "refused ({}): {}",
+                                    refusal.reason.key(),
+                                    refusal.message
+                                ),
+                                None => format!("no grasp (dropped: {:?})", r.output.dropped),
+                            });
+                            None
+                        }
+                        Some(g) => Some(g.clone()),
                     }
-                    Some(g) => Some(g.clone()),
-                },
+                }
             };
             if let Some(g) = best {
                 let verdict = judge.judge(&g.world_from_tcp, g.width_m);

@@ -323,6 +323,7 @@ mod tests {
                 model: model.into(),
                 model_id: None,
                 planning_failure: (!stable).then(|| "no grasp".to_string()),
+                estimated_mass_kg: None,
                 grasp: None,
                 verdict: None,
                 stable,

@@ -23,11 +23,15 @@
 //!   acts at the centre of mass. Its torque about the contacts' midpoint splits into the
 //!   component along the contact line, which only the pads' torsional friction resists
 //!   ((2/3)·μ·r per newton each, r = the equivalent-disc radius of the patch the pad presses
-//!   on, [`contact_patch_radius_m`], at least the gripper file's `torsion_radius_m`), and the rest,
-//!   which a couple of tangential forces across the fingers carries, on top of half the
-//!   weight each. Each pad is squeezed with the gripper's rated force less half the weight's
-//!   component along the line. The utilisation u of the worse pad's elliptic limit surface,
-//!   `(t/μλ)² + (τ/μ_t λ)²`, gives `P4 = 1 − u` (0 when u ≥ 1: the pads cannot hold it).
+//!   on, [`contact_patch_radius_m`], at least the gripper file's `torsion_radius_m`), and the
+//!   rest, the tilting torque. The pads' pressure carries that first, up to F·r each (the
+//!   centre of pressure moved to the patch's rim, as `eval::hold` and the rigid-body judge
+//!   find); only what is left needs a couple of tangential forces across the fingers, on
+//!   top of half the weight each. Without the pressure moment a thin plate pinched across
+//!   its 2 mm could carry almost no tilt, and P4 refused grasps that hold. Each pad is
+//!   squeezed with the gripper's rated force less half the weight's component along the line.
+//!   The utilisation u of the worse pad's elliptic limit surface, `(t/μλ)² + (τ/μ_t λ)²`,
+//!   gives `P4 = 1 − u` (0 when u ≥ 1: the pads cannot hold it).
 //!
 //! P4 depends on size and gravity: it is physical, not invariant like T_i (H3).
 
@@ -398,6 +402,13 @@ pub fn hold_utilisation(
     let torque = (mass.centre_of_mass - midpoint).cross(&weight);
     let torsion_nm = torque.dot(&line).abs();
     let torque_across = torque - line * torque.dot(&line);
+    // The pads' pressure carries the tilting torque first: each flat pad can move its centre
+    // of pressure to the rim of its patch, a moment of up to F·r at no cost in friction.
+    // Only the rest needs the friction couple across the fingers, which a thin plate (2 mm
+    // between the pads) can hardly give.
+    let tilt_capacity_nm = grip.force_n * 2.0 * grip.torsion_radius_m;
+    let torque_across =
+        torque_across * (1.0 - tilt_capacity_nm / torque_across.norm().max(1e-12)).max(0.0);
     // The couple ±q at a and b whose moment (a − b) × q cancels the torque across the line.
     let q = -lever.cross(&torque_across) / lever.norm_squared();
     let weight_across = weight - line * weight.dot(&line);
@@ -557,5 +568,25 @@ mod tests {
         assert!(near > far && far > 0.0, "{near} {far}");
         // Coincident contacts cannot hold anything.
         assert_eq!(p4_hold(&a, &a, &mass(0.0, 0.1), &down, g, &GRIP), 0.0);
+    }
+
+    #[test]
+    fn the_pads_pressure_carries_the_tilt_of_a_plate_pinched_across_its_thickness() {
+        // A plate pinched from above and below across 2 mm, its 100 g centre 5 cm to the
+        // side: 0.074 N·m of tilt, which the two 4 mm pads carry by pressure (up to
+        // 2 · 70 N · 4 mm = 0.56 N·m). A friction couple across 2 mm would need 37 N.
+        let (a, b) = (Point3::new(0.0, 0.0, 0.011), Point3::new(0.0, 0.0, 0.009));
+        let down = -Vector3::z();
+        let g = 1.5 * 9.81;
+        let plate = |x: f64, kg: f64| MassEstimate {
+            mass_kg: kg,
+            centre_of_mass: Point3::new(x, 0.0, 0.01),
+            volume_m3: 1e-5,
+            source: DensitySource::Uniform,
+        };
+        let light = p4_hold(&a, &b, &plate(0.05, 0.1), &down, g, &GRIP);
+        assert!(light > 0.99, "{light}");
+        // 1 kg 10 cm out: 1.47 N·m, more than the pads' pressure can take.
+        assert_eq!(p4_hold(&a, &b, &plate(0.1, 1.0), &down, g, &GRIP), 0.0);
     }
 }
