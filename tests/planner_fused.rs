@@ -72,6 +72,47 @@ fn screwdriver_tool_use_holds_the_handle_on_fused_scenes() {
     assert!(stable >= 2, "only {stable} of 3 grasps held");
 }
 
+/// The dustpan's pan is a plate 2–3 mm thick: a handover grasp pinches it across its
+/// thickness, far from the centre of mass, and only the pads' pressure can carry the tilt.
+/// P4 must weigh it so (not refuse it), from a mass estimate close to the truth.
+#[test]
+fn dustpan_handover_pinches_the_pan_and_holds_on_fused_scenes() {
+    for trial in trials(
+        "dustpan",
+        ModelKind::Task("handover".into()),
+        0,
+        3,
+        &["handover"],
+    ) {
+        let result = &trial.models[0];
+        assert!(
+            result.planning_failure.is_none(),
+            "instance {}: {:?}",
+            trial.instance,
+            result.planning_failure
+        );
+        assert!(
+            result.stable,
+            "instance {}: {:?}",
+            trial.instance, result.verdict
+        );
+        assert_eq!(
+            result.suits.get("handover"),
+            Some(&true),
+            "instance {}: {:?}",
+            trial.instance,
+            result.suit_reasons
+        );
+        let true_kg = result.verdict.as_ref().map(|v| v.mass_kg).unwrap();
+        let estimated_kg = result.estimated_mass_kg.unwrap();
+        assert!(
+            (estimated_kg / true_kg - 1.0).abs() < 0.2,
+            "instance {}: mass estimated {estimated_kg:.3} kg, true {true_kg:.3} kg",
+            trial.instance
+        );
+    }
+}
+
 /// The parts each finger touched (from the judge's ground-truth contacts) of the best grasp
 /// planned by `model` on 3 unseen scenes of `class`; `None` where no grasp was planned.
 fn landing_parts(class: &str, model: ModelKind, seed: u64) -> Vec<Option<Vec<String>>> {
