@@ -28,6 +28,7 @@ pub mod keypoints;
 pub mod names;
 pub mod pipeline;
 pub mod robot;
+pub mod segment;
 pub mod service;
 pub mod sim;
 pub mod store;

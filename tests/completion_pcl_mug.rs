@@ -13,6 +13,7 @@ use keygrasp::keypoints::ClassDef;
 use keygrasp::pipeline::perceive::{perceive_frames_with, PerceiveOptions, Perception};
 use keygrasp::pipeline::plan::plan;
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
+use keygrasp::segment::{segment_frame, table_world_from_camera, SegmentConfig, Segmentation};
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion};
@@ -90,9 +91,10 @@ fn fit_plane(points: &[Point3]) -> (Point3, Vector3) {
     result
 }
 
-/// The PCL frame with our mask and keypoints in a world frame whose table is z = 0, or
-/// `None` where the shared data is absent.
-fn pcl_mug_frame() -> Option<(Frame, String)> {
+/// The PCL frame as it was recorded (camera frame, no mask) with our keypoints, and the
+/// table plane fitted by hand (a point on it and its unit normal toward the camera, camera
+/// frame), or `None` where the shared data is absent.
+fn pcl_mug_raw() -> Option<(Frame, Fixture, (Point3, Vector3))> {
     let dir = PathBuf::from(DATA);
     if !dir.join("depth.png").exists() {
         eprintln!("skipping: {} not found", dir.display());
@@ -114,18 +116,17 @@ fn pcl_mug_frame() -> Option<(Frame, String)> {
     let depth = DepthImage::from_u16(camera.width, camera.height, raw.as_raw(), 0.001).unwrap();
     let rgb = image::open(dir.join("color.png")).unwrap().to_rgb8();
     let color = ColorImage::new(camera.width, camera.height, rgb.into_raw()).unwrap();
-    let point_at = |x: u32, y: u32| {
-        depth
-            .get_m(x, y)
-            .map(|d| intrinsics.backproject(x as f64, y as f64, d as f64))
-    };
     let mut table_points = Vec::new();
     for y in 0..camera.height {
         for x in 0..camera.width {
             let (fx, fy) = (x as f64, y as f64);
             if inside(&fixture.table_region_px, fx, fy) && !inside(&fixture.mug_polygon_px, fx, fy)
             {
-                table_points.extend(point_at(x, y));
+                table_points.extend(
+                    depth
+                        .get_m(x, y)
+                        .map(|d| intrinsics.backproject(fx, fy, d as f64)),
+                );
             }
         }
     }
@@ -133,46 +134,67 @@ fn pcl_mug_frame() -> Option<(Frame, String)> {
     if normal.dot(&on_table.coords) > 0.0 {
         normal = -normal; // toward the camera, which sits at the camera frame's origin
     }
-    let height = |p: &Point3| (p - on_table).dot(&normal);
-    let mut object = vec![false; (camera.width * camera.height) as usize];
+    let frame = Frame {
+        intrinsics,
+        depth,
+        mask: None,
+        color: Some(color),
+        world_from_camera: Isometry3::identity(),
+        keypoints_2d: fixture.keypoints_2d.clone(),
+    };
+    Some((frame, fixture, (on_table, normal)))
+}
+
+/// The PCL frame with our mask and keypoints in a world frame whose table is z = 0, or
+/// `None` where the shared data is absent.
+fn pcl_mug_frame() -> Option<(Frame, String)> {
+    let (mut frame, fixture, (on_table, normal)) = pcl_mug_raw()?;
+    let (width, height) = (frame.intrinsics.width, frame.intrinsics.height);
+    let point_at = |x: u32, y: u32| {
+        frame
+            .depth
+            .get_m(x, y)
+            .map(|d| frame.intrinsics.backproject(x as f64, y as f64, d as f64))
+    };
+    let height_of = |p: &Point3| (p - on_table).dot(&normal);
+    let mut object = vec![false; (width * height) as usize];
     let mut mug_sum = Vector3::zeros();
     let mut mug_count = 0usize;
-    for y in 0..camera.height {
-        for x in 0..camera.width {
+    for y in 0..height {
+        for x in 0..width {
             if !inside(&fixture.mug_polygon_px, x as f64, y as f64) {
                 continue;
             }
             if let Some(p) = point_at(x, y) {
-                let h = height(&p);
+                let h = height_of(&p);
                 if h >= fixture.mask_min_height_m && h <= fixture.mask_max_height_m {
-                    object[(y * camera.width + x) as usize] = true;
+                    object[(y * width + x) as usize] = true;
                     mug_sum += p.coords;
                     mug_count += 1;
                 }
             }
         }
     }
-    let mask = Mask::new(camera.width, camera.height, object).unwrap();
     let mug_centre = Point3::from(mug_sum / mug_count as f64);
-    let origin = mug_centre - normal * height(&mug_centre);
+    frame.mask = Some(Mask::new(width, height, object).unwrap());
+    frame.world_from_camera = world_on_table(on_table, normal, mug_centre);
+    frame.validate().unwrap();
+    Some((frame, fixture.object_class))
+}
+
+/// `world_from_camera` of a world whose z is `normal` and whose table (through `on_table`)
+/// is z = 0, with its origin under `centre` (all in the camera frame).
+fn world_on_table(on_table: Point3, normal: Vector3, centre: Point3) -> Isometry3 {
+    let origin = centre - normal * (centre - on_table).dot(&normal);
     let x_axis = (Vector3::x() - normal * Vector3::x().dot(&normal)).normalize();
     let y_axis = normal.cross(&x_axis);
     let camera_from_world_rotation =
         Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[x_axis, y_axis, normal]));
-    let camera_from_world = Isometry3::from_parts(
+    Isometry3::from_parts(
         Translation3::from(origin.coords),
         UnitQuaternion::from_rotation_matrix(&camera_from_world_rotation),
-    );
-    let frame = Frame {
-        intrinsics,
-        depth,
-        mask: Some(mask),
-        color: Some(color),
-        world_from_camera: camera_from_world.inverse(),
-        keypoints_2d: fixture.keypoints_2d,
-    };
-    frame.validate().unwrap();
-    Some((frame, fixture.object_class))
+    )
+    .inverse()
 }
 
 fn class(name: &str) -> ClassDef {
@@ -290,8 +312,17 @@ fn one_real_view_gives_a_mug_whose_far_side_exists() {
 /// Plans `task` on the completed single-view mug; returns the report and the body's axis.
 fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, RevolutionAxis)> {
     let (frame, class_name) = pcl_mug_frame()?;
-    let class = class(&class_name);
-    let perception = perceive(&frame, &class);
+    Some(plan_on(&frame, &class_name, task))
+}
+
+/// Plans `task` on the single view `frame` of a `class_name`.
+fn plan_on(
+    frame: &Frame,
+    class_name: &str,
+    task: &str,
+) -> (keygrasp::pipeline::plan::PlanReport, RevolutionAxis) {
+    let class = class(class_name);
+    let perception = perceive(frame, &class);
     let axis = perception
         .completion
         .as_ref()
@@ -343,7 +374,7 @@ fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, 
         axis.fitted_radius_m.unwrap_or(f64::NAN) * 1e3,
         best.map(|g| g.score.p3),
     );
-    Some((report, axis))
+    (report, axis)
 }
 
 /// Outside the body's radius by more than this, a contact is on the handle, metres.
@@ -372,6 +403,119 @@ fn a_handover_from_one_real_view_grasps_the_body() {
     let Some((report, axis)) = plan_on_the_mug("handover") else {
         return;
     };
+    let body = axis.fitted_radius_m.unwrap();
+    let best = report.output.grasps.first().expect("a handover grasp");
+    assert!(
+        best.contacts
+            .iter()
+            .all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
+        "a contact is off the body: {:?}",
+        best.contacts
+    );
+}
+
+/// The PCL frame WITHOUT a mask, segmented from its depth (`keygrasp::segment`), in a
+/// world frame built on the fitted table; with the segmentation and the hand-fitted plane.
+fn pcl_mug_maskless() -> Option<(Frame, String, Segmentation, (Point3, Vector3))> {
+    let (mut frame, fixture, hand) = pcl_mug_raw()?;
+    let segmentation = segment_frame(&frame, &SegmentConfig::default()).unwrap();
+    let (width, height) = (frame.intrinsics.width, frame.intrinsics.height);
+    let mut sum = Vector3::zeros();
+    let mut count = 0usize;
+    for y in 0..height {
+        for x in 0..width {
+            if segmentation.mask.is_object(x, y) {
+                if let Some(d) = frame.depth.get_m(x, y) {
+                    sum += frame
+                        .intrinsics
+                        .backproject(x as f64, y as f64, d as f64)
+                        .coords;
+                    count += 1;
+                }
+            }
+        }
+    }
+    let centre = Point3::from(sum / count as f64);
+    frame.world_from_camera = table_world_from_camera(&segmentation.table_in_camera, &centre);
+    frame.mask = Some(segmentation.mask.clone());
+    frame.validate().unwrap();
+    Some((frame, fixture.object_class, segmentation, hand))
+}
+
+#[test]
+fn without_a_mask_the_mug_and_its_table_are_found() {
+    let Some((_, _, s, (on_table, normal))) = pcl_mug_maskless() else {
+        return;
+    };
+    let fitted = &s.table_in_camera;
+    let angle_deg = fitted
+        .normal_in_camera
+        .dot(&normal)
+        .clamp(-1.0, 1.0)
+        .acos()
+        .to_degrees();
+    // The two planes' distance where the mug stands (the hand fit's centroid is under it).
+    let offset_mm = fitted.height_m(&on_table).abs() * 1e3;
+    println!(
+        "segmented: cluster {} of {}, {} px ({}); plane {:.2}° and {:.1} mm from the hand fit, rms {:.1} mm over {} points",
+        s.chosen,
+        s.clusters.len(),
+        s.pixel_count(),
+        s.reason,
+        angle_deg,
+        offset_mm,
+        fitted.rms_m * 1e3,
+        fitted.inliers
+    );
+    assert!(angle_deg < 2.0, "{angle_deg}° from the hand-fitted table");
+    assert!(
+        offset_mm < 10.0,
+        "{offset_mm} mm from the hand-fitted table"
+    );
+    assert!(s.reason.contains("top, bottom, handle"), "{}", s.reason);
+    // The hand-made mask's pixels are (nearly all) the segmented ones, and few more.
+    let (hand_mask, _) = pcl_mug_frame().unwrap();
+    let hand_mask = hand_mask.mask.unwrap();
+    let both = hand_mask
+        .object
+        .iter()
+        .zip(&s.mask.object)
+        .filter(|(a, b)| **a && **b)
+        .count();
+    let hand_count = hand_mask.object.iter().filter(|&&b| b).count();
+    println!(
+        "hand mask {hand_count} px, segmented {} px, both {both}",
+        s.pixel_count()
+    );
+    assert!(both as f64 > 0.9 * hand_count as f64);
+    assert!((s.pixel_count() as f64) < 1.15 * hand_count as f64);
+}
+
+#[test]
+#[ignore = "planner: see the masked single-view tests above"]
+fn without_a_mask_pouring_grasps_the_handle() {
+    let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
+        return;
+    };
+    let (report, axis) = plan_on(&frame, &class_name, "pour");
+    let body = axis.fitted_radius_m.unwrap();
+    let best = report.output.grasps.first().expect("a pour grasp");
+    assert!(
+        best.contacts
+            .iter()
+            .any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
+        "no contact on the handle: {:?}",
+        best.contacts
+    );
+}
+
+#[test]
+#[ignore = "planner: see the masked single-view tests above"]
+fn without_a_mask_a_handover_grasps_the_body() {
+    let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
+        return;
+    };
+    let (report, axis) = plan_on(&frame, &class_name, "handover");
     let body = axis.fitted_radius_m.unwrap();
     let best = report.output.grasps.first().expect("a handover grasp");
     assert!(

@@ -112,6 +112,13 @@ def main():
         summary = stub.StreamFrames(pb.StreamFramesRequest(session_id=sid, frame=fr) for fr in load_frames(args.capture, doc))
         print(f"fused {summary.frames_accepted} frames: {summary.pixels_used} pixels, "
               f"{summary.block_count} blocks, {summary.memory_bytes / 1e6:.1f} MB")
+        # Frames sent without a mask were segmented by the server (table plane, clusters).
+        for s in summary.segmentations:
+            n = s.table.plane.normal
+            print(f"frame {s.frame_index}: no mask, took cluster {s.cluster} of {s.cluster_count} "
+                  f"({s.pixel_count} px): {s.reason}; table normal ({n.x:+.3f}, {n.y:+.3f}, {n.z:+.3f}) "
+                  f"offset {s.table.plane.offset_m:+.3f} m, rms {s.table.rms_m * 1e3:.1f} mm"
+                  + (" (now the session's table)" if s.table.adopted else ""))
         mode = pb.PLAN_MODE_BASELINE if args.baseline else pb.PLAN_MODE_TASK_MODEL
         plan = stub.PlanGrasp(
             pb.PlanGraspRequest(session_id=sid, task=args.task, mode=mode, max_grasps=args.max_grasps),

@@ -23,6 +23,7 @@ mod json;
 mod paths;
 pub mod plausible;
 mod png;
+mod unmasked;
 
 pub use json::FORMAT;
 pub use png::{decode_color_png, decode_depth_png, decode_mask_png};

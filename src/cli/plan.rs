@@ -53,8 +53,9 @@ pub struct Args {
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let capture = Capture::load(&args.capture)
+    let mut capture = Capture::load(&args.capture)
         .with_context(|| format!("loading capture {}", args.capture.display()))?;
+    segment_unmasked(&mut capture)?;
     let store = ModelStore::open(&args.models)
         .with_context(|| format!("opening models directory {}", args.models.display()))?;
     let classes = store.classes().context("reading class definitions")?;
@@ -138,6 +139,34 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         );
     } else {
         print_summary(&report, &class.name, &args.task);
+    }
+    Ok(())
+}
+
+/// Segments the frames that came without a mask, saying on stderr (so that `--json` stays
+/// one object on stdout) what was taken in each.
+pub fn segment_unmasked(capture: &mut Capture) -> anyhow::Result<()> {
+    let had_table = capture.table.is_some();
+    let done = capture
+        .segment_unmasked(&keygrasp::segment::SegmentConfig::default())
+        .map_err(|(i, e)| {
+            anyhow::anyhow!("frame {i} has no mask and could not be segmented: {e}")
+        })?;
+    for (k, (i, s)) in done.iter().enumerate() {
+        let n = s.table.normal;
+        eprintln!(
+            "frame {i}: no mask; cluster {} of {} ({} px): {}; table normal [{:.3}, {:.3}, {:.3}] offset {:.3} m, rms {:.1} mm{}",
+            s.chosen,
+            s.clusters.len(),
+            s.pixel_count(),
+            s.reason,
+            n.x,
+            n.y,
+            n.z,
+            s.table.offset_m,
+            s.table_in_camera.rms_m * 1e3,
+            if k == 0 && !had_table { " (taken as the table)" } else { "" }
+        );
     }
     Ok(())
 }

@@ -67,8 +67,9 @@ fn dense_samples(mesh: &TriMesh, spacing_m: f64, seed: u64) -> Vec<Point3> {
 
 /// Runs the command.
 pub fn run(args: Args) -> anyhow::Result<()> {
-    let capture = Capture::load(&args.capture)
+    let mut capture = Capture::load(&args.capture)
         .with_context(|| format!("loading capture {}", args.capture.display()))?;
+    super::plan::segment_unmasked(&mut capture)?;
     let voxel_size_m = args.voxel_mm / 1000.0;
     let fusion = FusionConfig {
         voxel_size_m,

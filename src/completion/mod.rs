@@ -44,7 +44,7 @@ pub use space::{unknown_fraction, SeenFree};
 
 use crate::fusion::Extraction;
 use crate::geometry::{Plane, Point3, Surface, TriMesh, Vector3};
-use crate::keypoints::{ClassDef, Keypoints3d, SymmetryKind};
+use crate::keypoints::{ClassDef, Keypoints3d, Symmetry, SymmetryKind};
 use assemble::Assembler;
 
 /// Why completion could not run.
@@ -174,6 +174,21 @@ pub struct Completion {
     pub applied: Vec<AppliedPrior>,
 }
 
+/// The fitted axis, and the observed triangles off its profile, of a revolution whose link
+/// shares a keypoint with `mirror`'s link: a mirror plane of an appendage (a cup's handle)
+/// then contains that axis (see `mirror::reflect_about_axis`).
+fn shared_axis<'a>(
+    revolved: &'a [(&Symmetry, RevolutionAxis, Vec<[Point3; 3]>)],
+    mirror: &Symmetry,
+) -> Option<(&'a RevolutionAxis, &'a [[Point3; 3]])> {
+    revolved.iter().find_map(|(s, axis, appendage)| {
+        let shares = [&s.from, &s.to]
+            .iter()
+            .any(|k| **k == mirror.from || **k == mirror.to);
+        (shares && !appendage.is_empty()).then_some((axis, appendage.as_slice()))
+    })
+}
+
 /// Predicts the unseen surface of `class` from the observed `extraction`, the 3-D
 /// `keypoints` and the support plane `table` (used when the class rests on it). A symmetry
 /// whose keypoints are missing adds nothing and says why in `applied`; an error only means
@@ -202,17 +217,37 @@ pub fn complete(
     };
     let mut assembler = Assembler::new(observed, support, free_space, config);
     let mut applied = Vec::new();
+    let mut revolved: Vec<(&Symmetry, RevolutionAxis, Vec<[Point3; 3]>)> = Vec::new();
     for symmetry in &class.completion.symmetries {
         let link_name = format!("{} -> {}", symmetry.from, symmetry.to);
         let (added, note, axis) = match symmetry.kind {
-            SymmetryKind::Revolution => revolution::revolve(
-                &mut assembler,
-                observed,
-                keypoints,
-                symmetry,
-                support,
-                config,
-            ),
+            SymmetryKind::Revolution => {
+                let r = revolution::revolve(
+                    &mut assembler,
+                    observed,
+                    keypoints,
+                    symmetry,
+                    support,
+                    config,
+                );
+                if let Some(axis) = r.axis {
+                    revolved.push((symmetry, axis, r.appendage));
+                }
+                (r.added, r.note, r.axis)
+            }
+            SymmetryKind::Mirror if shared_axis(&revolved, symmetry).is_some() => {
+                let Some((axis, appendage)) = shared_axis(&revolved, symmetry) else {
+                    continue;
+                };
+                let (added, note) = mirror::reflect_about_axis(
+                    &mut assembler,
+                    appendage,
+                    keypoints,
+                    symmetry,
+                    axis,
+                );
+                (added, note, None)
+            }
             SymmetryKind::Mirror => {
                 let (added, note) = mirror::reflect(
                     &mut assembler,

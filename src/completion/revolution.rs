@@ -142,8 +142,16 @@ fn perpendicular_basis(d: &Vector3) -> (Vector3, Vector3) {
     (e1, e2)
 }
 
-/// Adds the rotated copies of the body's observed surface; returns (triangles added, note,
-/// the axis used).
+/// What a revolution did: triangles added, a note, the axis used, and the observed
+/// triangles within the link's range that stand off the radius profile (a handle).
+pub(super) struct Revolved {
+    pub added: usize,
+    pub note: String,
+    pub axis: Option<RevolutionAxis>,
+    pub appendage: Vec<[Point3; 3]>,
+}
+
+/// Adds the rotated copies of the body's observed surface.
 pub(super) fn revolve(
     assembler: &mut Assembler,
     observed: &TriMesh,
@@ -151,12 +159,33 @@ pub(super) fn revolve(
     symmetry: &Symmetry,
     support: Option<&Plane>,
     config: &CompletionConfig,
-) -> (usize, String, Option<RevolutionAxis>) {
+) -> Revolved {
+    let (added, note, axis, appendage) =
+        revolve_inner(assembler, observed, keypoints, symmetry, support, config);
+    Revolved {
+        added,
+        note,
+        axis,
+        appendage,
+    }
+}
+
+type RevolveResult = (usize, String, Option<RevolutionAxis>, Vec<[Point3; 3]>);
+
+fn revolve_inner(
+    assembler: &mut Assembler,
+    observed: &TriMesh,
+    keypoints: &Keypoints3d,
+    symmetry: &Symmetry,
+    support: Option<&Plane>,
+    config: &CompletionConfig,
+) -> RevolveResult {
     let (Some(a), Some(b)) = (keypoints.get(&symmetry.from), keypoints.get(&symmetry.to)) else {
         return (
             0,
             "a keypoint of the axis is missing: nothing revolved".into(),
             None,
+            Vec::new(),
         );
     };
     let length = (b - a).norm();
@@ -165,6 +194,7 @@ pub(super) fn revolve(
             0,
             format!("the axis keypoints are {length:.4} m apart: no axis"),
             None,
+            Vec::new(),
         );
     }
     let mut d = (b - a) / length;
@@ -250,12 +280,23 @@ pub(super) fn revolve(
         })
         .collect();
     let mut on_body = vec![false; observed.vertices.len()];
+    let mut off_body = vec![false; observed.vertices.len()];
     for &i in &candidates {
         let p = &observed.vertices[i];
-        if let Some(reference) = profile[bin_of(axial(p)).min(bin_count - 1)] {
-            on_body[i] = radius(p) <= reference * (1.0 + PROFILE_TOLERANCE) + floor;
+        match profile[bin_of(axial(p)).min(bin_count - 1)] {
+            Some(reference) => {
+                on_body[i] = radius(p) <= reference * (1.0 + PROFILE_TOLERANCE) + floor;
+                off_body[i] = !on_body[i];
+            }
+            None => {}
         }
     }
+    let appendage: Vec<[Point3; 3]> = observed
+        .triangles
+        .iter()
+        .filter(|t| t.iter().all(|&v| off_body[v as usize]))
+        .map(|t| t.map(|v| observed.vertices[v as usize]))
+        .collect();
     let body: Vec<[Point3; 3]> = observed
         .triangles
         .iter()
@@ -291,7 +332,7 @@ pub(super) fn revolve(
         direction: d,
         fitted_radius_m,
     };
-    (added, notes.join("; "), Some(used))
+    (added, notes.join("; "), Some(used), appendage)
 }
 
 #[cfg(test)]

@@ -169,13 +169,15 @@ const DISTINCT_AXES_COS: f64 = 0.866;
 /// The shallowest pose of a candidate: the TCP axes from the closing axis and straight down,
 /// turned by `rotation_rad` about y; the origin midway between `point` and the first surface
 /// the −y finger meets coming from the full opening (or at `point` itself for a footprint
-/// axis).
+/// axis). `known_space`: the fingers close on the completed mesh, not the table walls
+/// (`ClosingMesh::closing_parts`).
 pub fn candidate_start(
     point: &Point3,
     axis: &ClosingAxis,
     rotation_rad: f64,
     up: &Vector3,
     mesh: &ClosingMesh,
+    known_space: bool,
     gripper: &Gripper,
 ) -> Result<Isometry3, CloseFailure> {
     let y = axis.y;
@@ -183,7 +185,7 @@ pub fn candidate_start(
     let origin = if axis.across_footprint {
         *point
     } else {
-        let width_m = first_front_hit_width(mesh, point, &y, gripper.opening_max_m)?;
+        let width_m = first_front_hit_width(mesh, known_space, point, &y, gripper.opening_max_m)?;
         point - y * (width_m / 2.0)
     };
     Ok(Isometry3::from_parts(

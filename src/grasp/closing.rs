@@ -48,9 +48,12 @@ pub struct ClosedGrasp {
 
 /// Width of the object along `y` at `point`, metres: the distance from `point` back to the
 /// first outside surface a finger moving along +y from the full opening (`travel_m` behind
-/// `point`) meets.
+/// `point`) meets, among the parts the fingers close on (`known_space` as in
+/// `ClosingMesh::closing_parts`: the completed back of a single view is where that finger
+/// lands).
 pub(crate) fn first_front_hit_width(
     mesh: &ClosingMesh,
+    known_space: bool,
     point: &Point3,
     y: &Vector3,
     travel_m: f64,
@@ -58,11 +61,11 @@ pub(crate) fn first_front_hit_width(
     let start = point - y * travel_m;
     // Cast past `point` so that a pad starting inside the object (object wider than the
     // travel) is recognised: it meets the surface at `point` from behind.
-    match first_hit(mesh, false, &start, y, travel_m + MIN_CONTACT_GAP_M) {
+    match first_hit(mesh, known_space, &start, y, travel_m + MIN_CONTACT_GAP_M) {
         Some(Hit {
             toi_m, front: true, ..
         }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => Ok(travel_m - toi_m),
-        Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, false, &start, y)),
+        Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, known_space, &start, y)),
         _ => Err(CloseFailure::NoContact),
     }
 }

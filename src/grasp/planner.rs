@@ -326,6 +326,7 @@ impl Context<'_> {
                 rotation_rad,
                 &self.up,
                 &self.scene.mesh,
+                self.unknown.is_some(),
                 self.gripper,
             ) {
                 Ok(start) => poses.extend(advanced(

@@ -16,7 +16,7 @@ pub use memory::{MemoryBudget, MemoryPool};
 pub use perceive::{PerceiveError, Perception};
 pub use plan::{PipelineError, PlanReport, TaskScorer};
 pub use session::{
-    IntegrateReport, ObjectSession, Observation, PerceivedScene, PlanRequest, SessionError,
-    SessionPlan,
+    FrameSegmentation, IntegrateReport, ObjectSession, Observation, PerceivedScene, PlanRequest,
+    SessionError, SessionPlan,
 };
 pub use timings::{drop_counts, DropCounts, StageTimings};

@@ -16,6 +16,7 @@ use crate::fusion::{ExtractConfig, FusionConfig, FusionError, PsdfGrid};
 use crate::geometry::Plane;
 use crate::grasp::{ArmReach, GraspError, Gripper, PlannerConfig, PlanningScene};
 use crate::keypoints::{ClassDef, KeypointView, Keypoints3d};
+use crate::segment::{segment_frame, SegmentConfig, SegmentError};
 use std::sync::Arc;
 use std::time::Instant;
 
@@ -60,6 +61,30 @@ pub enum SessionError {
     /// Planning failed.
     #[error("{0}")]
     Plan(#[from] PipelineError),
+    /// A frame without a mask could not be segmented.
+    #[error("frame without a mask: {0}")]
+    Segment(#[from] SegmentError),
+}
+
+/// What segmentation did with a frame that came without a mask.
+#[derive(Debug, Clone, PartialEq)]
+pub struct FrameSegmentation {
+    /// The frame's index in the session (0-based).
+    pub frame_index: u32,
+    /// The chosen cluster (clusters are numbered largest first).
+    pub cluster: usize,
+    /// Clusters found above the table.
+    pub cluster_count: usize,
+    /// Pixels of the chosen cluster.
+    pub pixel_count: usize,
+    /// Why it was chosen.
+    pub reason: String,
+    /// The fitted table plane, world frame.
+    pub table: Plane,
+    /// Its inliers' root mean square distance, metres.
+    pub table_rms_m: f64,
+    /// True when the fitted plane became the session's table (the client gave none).
+    pub table_adopted: bool,
 }
 
 /// One view to fuse: the frame, and the keypoints the client already knows in 3-D.
@@ -137,6 +162,10 @@ struct Cached {
 pub struct ObjectSession {
     class: Arc<ClassDef>,
     table: Plane,
+    /// How the table is known: given by the caller, fitted from a frame, or neither yet.
+    table_source: TableSource,
+    segment: SegmentConfig,
+    last_segmentation: Option<FrameSegmentation>,
     grid: PsdfGrid,
     budget: MemoryBudget,
     charged_bytes: u64,
@@ -168,6 +197,9 @@ impl ObjectSession {
         let mut session = ObjectSession {
             class,
             table,
+            table_source: TableSource::Given,
+            segment: SegmentConfig::default(),
+            last_segmentation: None,
             grid,
             budget,
             charged_bytes: 0,
@@ -180,14 +212,57 @@ impl ObjectSession {
         Ok(session)
     }
 
+    /// The caller gave no table: the table plane fitted to the first frame segmented without
+    /// a mask becomes the session's (until then the table is the one given to `new`).
+    pub fn set_table_unknown(&mut self) {
+        self.table_source = TableSource::Unknown;
+    }
+
+    /// Where the session's table came from: `"given"`, `"fitted"` or `"default"` (none given,
+    /// none fitted yet).
+    pub fn table_source(&self) -> &'static str {
+        match self.table_source {
+            TableSource::Given => "given",
+            TableSource::Fitted => "fitted",
+            TableSource::Unknown => "default",
+        }
+    }
+
+    /// What segmentation did with the last fused frame; `None` when it had a mask.
+    pub fn last_segmentation(&self) -> Option<&FrameSegmentation> {
+        self.last_segmentation.as_ref()
+    }
+
     /// Fuses one frame (eq. 1), after checking that the blocks it would allocate fit the
-    /// frame's, the session's and the pool's limits: a refused frame allocates nothing.
+    /// frame's, the session's and the pool's limits: a refused frame allocates nothing. A
+    /// frame without a mask is segmented first (`segment`): without that, the table and
+    /// everything else in view would be fused into the object.
     pub fn integrate(&mut self, observation: Observation) -> Result<IntegrateReport, SessionError> {
         let Observation {
-            frame,
+            mut frame,
             keypoints_3d,
         } = observation;
         frame.validate().map_err(FusionError::from)?;
+        self.last_segmentation = None;
+        let segmentation = match frame.mask {
+            Some(_) => None,
+            None => {
+                let s = segment_frame(&frame, &self.segment)?;
+                let adopt = self.table_source == TableSource::Unknown;
+                let report = FrameSegmentation {
+                    frame_index: self.frames_fused,
+                    cluster: s.chosen,
+                    cluster_count: s.clusters.len(),
+                    pixel_count: s.pixel_count(),
+                    reason: s.reason.clone(),
+                    table: s.table,
+                    table_rms_m: s.table_in_camera.rms_m,
+                    table_adopted: adopt,
+                };
+                frame.mask = Some(s.mask);
+                Some(report)
+            }
+        };
         let limit = self.budget.max_blocks_per_frame;
         let blocks = self.grid.new_blocks_bound(&frame, limit);
         if blocks > limit {
@@ -221,6 +296,14 @@ impl ObjectSession {
                 return Err(err.into());
             }
         };
+        if let Some(report) = segmentation {
+            if report.table_adopted {
+                self.table = report.table;
+                self.table_source = TableSource::Fitted;
+                self.cache = None;
+            }
+            self.last_segmentation = Some(report);
+        }
         self.frames_fused += 1;
         self.views.push(view);
         self.given_keypoints_3d.extend(keypoints_3d);
@@ -409,6 +492,14 @@ impl Drop for ObjectSession {
     fn drop(&mut self) {
         self.budget.pool.release(self.charged_bytes);
     }
+}
+
+/// Where a session's table came from.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum TableSource {
+    Given,
+    Fitted,
+    Unknown,
 }
 
 fn ms_since(start: Instant) -> f64 {

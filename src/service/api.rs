@@ -52,6 +52,9 @@ pub struct OpenSession {
     pub object_class: String,
     /// The support plane.
     pub table: Plane,
+    /// False when the client sent no table: `table` is then the default z = 0 until a frame
+    /// without a mask is segmented, whose fitted plane becomes the session's table.
+    pub table_given: bool,
     /// The robot base; `None` for the default placement.
     pub world_from_base: Option<Isometry3>,
     /// Voxel edge, metres; `None` for the default.

@@ -215,7 +215,10 @@ impl App {
             max_blocks_per_frame: limits.max_blocks_per_frame,
             pool: self.memory.clone(),
         };
-        let object = ObjectSession::new(class, req.table, fusion, budget)?;
+        let mut object = ObjectSession::new(class, req.table, fusion, budget)?;
+        if !req.table_given {
+            object.set_table_unknown();
+        }
         let session = Session {
             object,
             world_from_base: req

@@ -12,7 +12,7 @@ use super::models::ModelRow;
 use super::proto::v1 as pb;
 use crate::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
 use crate::geometry::{pose_from_parts, pose_to_parts, Isometry3, Plane, Point3, Vector3};
-use crate::pipeline::{IntegrateReport, Observation};
+use crate::pipeline::{FrameSegmentation, IntegrateReport, Observation};
 use std::collections::BTreeMap;
 
 /// Longest keypoint name accepted (class definitions use short snake_case names).
@@ -79,6 +79,14 @@ pub fn pose_to_pb(pose: &Isometry3) -> pb::Pose {
             z: q[2],
             w: q[3],
         }),
+    }
+}
+
+/// A plane on the wire.
+pub fn plane_to_pb(plane: &Plane) -> pb::Plane {
+    pb::Plane {
+        normal: Some(vector_to_pb(&plane.normal.into_inner())),
+        offset_m: plane.offset_m,
     }
 }
 
@@ -255,6 +263,7 @@ pub fn open_session_from_pb(
     Ok(OpenSession {
         object_class: req.object_class.clone(),
         table: plane_from_pb(req.table.as_ref())?,
+        table_given: req.table.is_some(),
         world_from_base: match &req.world_from_base {
             Some(pose) => Some(pose_from_pb(Some(pose), "world_from_base")?),
             None => None,
@@ -272,6 +281,22 @@ pub fn limits_to_pb(limits: &SessionLimits) -> pb::SessionLimits {
         max_frame_pixels: limits.max_frame_pixels,
         max_memory_bytes: limits.max_memory_bytes,
         idle_ttl_s: limits.idle_ttl_s,
+    }
+}
+
+/// What segmentation did with a frame that came without a mask.
+pub fn segmentation_to_pb(s: &FrameSegmentation) -> pb::SegmentationReport {
+    pb::SegmentationReport {
+        frame_index: s.frame_index,
+        cluster: s.cluster as u32,
+        cluster_count: s.cluster_count as u32,
+        pixel_count: s.pixel_count as u64,
+        reason: s.reason.clone(),
+        table: Some(pb::TablePlaneFit {
+            plane: Some(plane_to_pb(&s.table)),
+            rms_m: s.table_rms_m,
+            adopted: s.table_adopted,
+        }),
     }
 }
 

@@ -311,6 +311,11 @@ impl From<SessionError> for ServiceError {
             SessionError::Perceive(e) => e.into(),
             SessionError::Scene(e) => e.into(),
             SessionError::Plan(e) => e.into(),
+            // The frame's depth holds no table with an object on it, or its keypoints are
+            // ambiguous: the client's data, not the server's state.
+            SessionError::Segment(e) => ServiceError::InvalidArgument(format!(
+                "frame without a mask could not be segmented: {e}"
+            )),
         }
     }
 }

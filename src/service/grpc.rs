@@ -97,12 +97,15 @@ impl GrpcService {
                     .await
                     .map_err(|e| Ok(ServiceError::from_join(e)))?
                     .map_err(Ok)?;
-            let report = self
+            let (report, segmentation) = self
                 .app
                 .fuse_frame(session, observation)
                 .await
                 .map_err(Ok)?;
             convert::add_integrate_report(&mut summary, &report);
+            if let Some(s) = &segmentation {
+                summary.segmentations.push(convert::segmentation_to_pb(s));
+            }
         }
         Ok(summary)
     }

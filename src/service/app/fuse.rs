@@ -1,7 +1,7 @@
 //! Fusing a client's frame into its session, off the async workers.
 
 use super::App;
-use crate::pipeline::{IntegrateReport, Observation};
+use crate::pipeline::{FrameSegmentation, IntegrateReport, Observation};
 use crate::service::errors::ServiceError;
 use crate::service::metrics;
 use crate::service::session::Session;
@@ -13,11 +13,12 @@ impl App {
     /// Fuses one decoded frame into a session, off the async workers. Limits are checked
     /// before anything is allocated: the session's frame count here, the frame's blocks and
     /// the session's and server's memory in [`crate::pipeline::ObjectSession::integrate`].
+    /// With the report comes what segmentation did when the frame had no mask.
     pub async fn fuse_frame(
         self: &Arc<Self>,
         session: Arc<Mutex<Session>>,
         observation: Observation,
-    ) -> Result<IntegrateReport, ServiceError> {
+    ) -> Result<(IntegrateReport, Option<FrameSegmentation>), ServiceError> {
         let max_frames = self.config.sessions.max_frames_per_session;
         tokio::task::spawn_blocking(move || fuse_blocking(&session, observation, max_frames))
             .await
@@ -29,7 +30,7 @@ fn fuse_blocking(
     session: &Mutex<Session>,
     observation: Observation,
     max_frames: u32,
-) -> Result<IntegrateReport, ServiceError> {
+) -> Result<(IntegrateReport, Option<FrameSegmentation>), ServiceError> {
     let mut session = lock(session);
     let fused = session.object.frames_fused();
     if fused >= max_frames {
@@ -44,5 +45,5 @@ fn fuse_blocking(
         report
     })?;
     metrics::frames_fused(1);
-    Ok(report)
+    Ok((report, session.object.last_segmentation().cloned()))
 }
