@@ -37,7 +37,12 @@ fn shipped_classes_declare_the_symmetry_of_their_unseen_surface() {
             .map(|s| s.kind)
             .collect::<Vec<_>>()
     };
-    assert_eq!(kind("cup"), vec![SymmetryKind::Revolution]);
+    // The body revolves about bottom -> top; the handle mirrors about the plane through
+    // that axis and the handle.
+    assert_eq!(
+        kind("cup"),
+        vec![SymmetryKind::Revolution, SymmetryKind::Mirror]
+    );
     assert_eq!(kind("screwdriver"), vec![SymmetryKind::Revolution]);
     for flat in ["spoon", "hammer", "brush", "dustpan"] {
         assert_eq!(kind(flat), vec![SymmetryKind::Mirror; 2], "{flat}");
@@ -49,6 +54,13 @@ fn shipped_classes_declare_the_symmetry_of_their_unseen_surface() {
             cup.completion.symmetries[0].to.as_str()
         ),
         ("bottom", "top")
+    );
+    assert_eq!(
+        (
+            cup.completion.symmetries[1].from.as_str(),
+            cup.completion.symmetries[1].to.as_str()
+        ),
+        ("handle", "top")
     );
 }
 

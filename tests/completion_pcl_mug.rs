@@ -381,7 +381,7 @@ fn plan_on(
 const OFF_BODY_M: f64 = 0.01;
 
 #[test]
-#[ignore = "planner: closing on the completed mesh against unknown space, every pour candidate is dropped (no_contact 135 of 135)"]
+#[ignore = "planner: closing on the completed mesh against unknown space, every pour candidate is dropped (unobserved_contact 76, no_contact 27, friction_cone 24, object_collision 8 of 135)"]
 fn pouring_from_one_real_view_grasps_the_handle() {
     let Some((report, axis)) = plan_on_the_mug("pour") else {
         return;
@@ -398,7 +398,7 @@ fn pouring_from_one_real_view_grasps_the_handle() {
 }
 
 #[test]
-#[ignore = "planner: closing on the completed mesh against unknown space, every handover candidate is dropped (no_contact 120, unobserved_contact 12, too_wide 3 of 135)"]
+#[ignore = "planner: closing on the completed mesh against unknown space, every handover candidate is dropped (no_contact 105, too_wide 19, unobserved_contact 7, friction_cone 3, object_collision 1 of 135)"]
 fn a_handover_from_one_real_view_grasps_the_body() {
     let Some((report, axis)) = plan_on_the_mug("handover") else {
         return;
@@ -492,7 +492,7 @@ fn without_a_mask_the_mug_and_its_table_are_found() {
 }
 
 #[test]
-#[ignore = "planner: see the masked single-view tests above"]
+#[ignore = "planner: as with the hand-made mask (unobserved_contact 89, no_contact 30, friction_cone 9, object_collision 7 of 135)"]
 fn without_a_mask_pouring_grasps_the_handle() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
@@ -510,7 +510,7 @@ fn without_a_mask_pouring_grasps_the_handle() {
 }
 
 #[test]
-#[ignore = "planner: see the masked single-view tests above"]
+#[ignore = "planner: as with the hand-made mask (no_contact 114, unobserved_contact 9, too_wide 6, object_collision 4, friction_cone 2 of 135)"]
 fn without_a_mask_a_handover_grasps_the_body() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
@@ -524,5 +524,40 @@ fn without_a_mask_a_handover_grasps_the_body() {
             .all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
         "a contact is off the body: {:?}",
         best.contacts
+    );
+}
+
+#[test]
+fn a_keypoint_over_missing_depth_is_an_error_naming_it() {
+    let Some((mut frame, class_name)) = pcl_mug_frame() else {
+        return;
+    };
+    // Left of the mug the stereo matcher found nothing: the window around this pixel holds
+    // no valid depth.
+    for kp in &mut frame.keypoints_2d {
+        if kp.name == "handle" {
+            (kp.u, kp.v) = (322.0, 285.0);
+        }
+    }
+    let err = perceive_frames_with(
+        std::slice::from_ref(&frame),
+        &FusionConfig::default(),
+        &class(&class_name),
+        &Default::default(),
+        &ExtractConfig::default(),
+        &PerceiveOptions::default(),
+    )
+    .unwrap_err();
+    let text = err.to_string();
+    assert!(
+        matches!(
+            err,
+            keygrasp::pipeline::PerceiveError::Keypoints(keygrasp::keypoints::KeypointError::NoDepth { ref name, .. }) if name == "handle"
+        ),
+        "{text}"
+    );
+    assert!(
+        text.contains("handle") && text.contains("valid depth"),
+        "{text}"
     );
 }

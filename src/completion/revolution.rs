@@ -283,12 +283,9 @@ fn revolve_inner(
     let mut off_body = vec![false; observed.vertices.len()];
     for &i in &candidates {
         let p = &observed.vertices[i];
-        match profile[bin_of(axial(p)).min(bin_count - 1)] {
-            Some(reference) => {
-                on_body[i] = radius(p) <= reference * (1.0 + PROFILE_TOLERANCE) + floor;
-                off_body[i] = !on_body[i];
-            }
-            None => {}
+        if let Some(reference) = profile[bin_of(axial(p)).min(bin_count - 1)] {
+            on_body[i] = radius(p) <= reference * (1.0 + PROFILE_TOLERANCE) + floor;
+            off_body[i] = !on_body[i];
         }
     }
     let appendage: Vec<[Point3; 3]> = observed
