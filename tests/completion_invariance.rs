@@ -137,8 +137,10 @@ proptest! {
         let near = returned.iter().filter(|p| original.nearest(p).is_some_and(|h| h.1 < 0.004)).count();
         prop_assert!(returned.len() > 300, "{} completed points", returned.len());
         // Which predicted triangle wins a place depends on the hash grid's cells, which do not
-        // move with the scene: a few percent of the points land elsewhere on the shape.
-        prop_assert!(near as f64 >= 0.9 * returned.len() as f64, "{near} of {} completed points are on the original completed surface", returned.len());
+        // move with the scene: some points land elsewhere on the shape, more since the handle
+        // is mirrored too (its copies and the body's compete for the same cells near the
+        // handle's roots).
+        prop_assert!(near as f64 >= 0.85 * returned.len() as f64, "{near} of {} completed points are on the original completed surface", returned.len());
         let area = |c: &Completion| c.mesh.area_m2();
         let area_ratio = area(&completion) / (area(&case.completion) * scale * scale);
         prop_assert!((area_ratio - 1.0).abs() < 0.15, "completed area ratio {area_ratio}");
