@@ -35,6 +35,7 @@ USER keygrasp
 # threads keep them; two arenas keep the resident memory flat (deploy/README.md, Soak).
 ENV KEYGRASP_CONFIG=/etc/keygrasp/keygrasp.toml \
     KEYGRASP_MODELS_DIR=/srv/keygrasp/models \
+    KEYGRASP_OUTCOMES_DIR=/srv/keygrasp/models/outcomes \
     KEYGRASP_LOG_FORMAT=json \
     MALLOC_ARENA_MAX=2
 EXPOSE 50051 8080

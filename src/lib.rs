@@ -26,6 +26,7 @@ pub mod geometry;
 pub mod grasp;
 pub mod keypoints;
 pub mod names;
+pub mod outcomes;
 pub mod pipeline;
 pub mod robot;
 pub mod service;

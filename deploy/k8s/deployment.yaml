@@ -53,6 +53,8 @@ spec:
             - { name: http, containerPort: 8080 }
           env:
             - { name: KEYGRASP_MODELS_DIR, value: /srv/keygrasp/models-store }
+            # Reported outcomes and exemplar proposals, on the same persistent volume.
+            - { name: KEYGRASP_OUTCOMES_DIR, value: /srv/keygrasp/models-store/outcomes }
             - { name: KEYGRASP_LOG_FORMAT, value: json }
             - name: KEYGRASP_ADMIN_TOKEN
               valueFrom:

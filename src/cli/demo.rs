@@ -162,6 +162,7 @@ async fn client_flow(
                 max_grasps: 5,
                 weights: None,
                 seed: args.seed,
+                tasks: Vec::new(),
             });
             request.set_timeout(std::time::Duration::from_secs(60));
             let plan = client.plan_grasp(request).await?.into_inner();
@@ -192,7 +193,7 @@ async fn client_flow(
             );
         }
         for g in &plan.grasps {
-            let s = g.score.unwrap_or_default();
+            let s = g.score.clone().unwrap_or_default();
             let t = g
                 .world_from_tcp
                 .as_ref()
@@ -230,6 +231,7 @@ async fn client_flow(
                 note: "keygrasp demo".into(),
                 // Nothing was executed: the demo must never teach a model.
                 synthetic: true,
+                propose_exemplar: false,
             })
             .await?;
     }

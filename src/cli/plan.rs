@@ -10,10 +10,12 @@ use keygrasp::geometry::Plane;
 use keygrasp::grasp::{Gripper, PlanOutputJson, PlannerConfig};
 use keygrasp::keypoints::ClassDef;
 use keygrasp::pipeline::plan::{PlanReport, TaskScorer};
-use keygrasp::pipeline::{MemoryBudget, ObjectSession, Observation, PlanRequest};
+use keygrasp::pipeline::{
+    plan_sequence, MemoryBudget, ObjectSession, Observation, PlanRequest, SequencePlan,
+};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::store::ModelStore;
-use keygrasp::task_model::ModelRegistry;
+use keygrasp::task_model::{ModelRegistry, TaskSequence};
 use keygrasp::viz::grasp::{draw_grasp, GraspStyle};
 use keygrasp::viz::heatmap::{render_heatmap, HeatmapScene, ViewConfig};
 use std::path::{Path, PathBuf};
@@ -25,9 +27,10 @@ pub struct Args {
     /// Capture directory (keygrasp-capture/1).
     #[arg(long)]
     pub capture: PathBuf,
-    /// Task, e.g. `handover`, `tool_use`, `pour`.
-    #[arg(long)]
-    pub task: String,
+    /// Task, e.g. `handover`, `tool_use`, `pour`; a comma-separated list plans one grasp for
+    /// the task sequence (`tool_use,handover`: P3 is the product of the tasks' T).
+    #[arg(long, value_delimiter = ',', required = true)]
+    pub task: Vec<String>,
     /// The paper's baseline: uniform sampling, P1 and P2 only.
     #[arg(long)]
     pub baseline: bool,
@@ -66,13 +69,18 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             classes.keys().collect::<Vec<_>>()
         )
     })?;
-    if !class.tasks.contains(&args.task) {
-        bail!(
-            "unknown task '{}' for class '{}': its tasks are {:?}",
-            args.task,
-            class.name,
-            class.tasks
-        );
+    for task in &args.task {
+        if !class.tasks.contains(task) {
+            bail!(
+                "unknown task '{}' for class '{}': its tasks are {:?}",
+                task,
+                class.name,
+                class.tasks
+            );
+        }
+    }
+    if args.task.len() > 1 && args.baseline {
+        bail!("the baseline has no task term: a task sequence needs the task model");
     }
     let gripper_path = args
         .gripper
@@ -103,19 +111,41 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             })
             .context("fusing the capture")?;
     }
-    let scorer = task_scorer(&store, &class.name, &args.task, args.baseline)?;
-    let request = PlanRequest {
-        model: scorer.as_deref(),
-        gripper: &gripper,
-        reach: &reach,
-        config: PlannerConfig {
-            baseline: args.baseline,
-            max_grasps: args.max_grasps,
-            seed: args.seed,
-            ..PlannerConfig::default()
-        },
+    let config = PlannerConfig {
+        baseline: args.baseline,
+        max_grasps: args.max_grasps,
+        seed: args.seed,
+        ..PlannerConfig::default()
     };
-    let planned = session.plan(&request)?;
+    let p3_floor = config.p3_floor;
+    let (planned, sequence) = if let [task] = args.task.as_slice() {
+        let scorer = task_scorer(&store, &class.name, task, args.baseline)?;
+        let request = PlanRequest {
+            model: scorer.as_deref(),
+            gripper: &gripper,
+            reach: &reach,
+            config,
+        };
+        (session.plan(&request)?, None)
+    } else {
+        let registry = ModelRegistry::load(&store).context("loading task models")?;
+        let sequence = TaskSequence::new(
+            args.task
+                .iter()
+                .map(|t| registry.resolve(&class.name, t))
+                .collect::<Result<Vec<_>, _>>()
+                .context("resolving the sequence's task models")?,
+        )?;
+        let request = PlanRequest {
+            model: None,
+            gripper: &gripper,
+            reach: &reach,
+            config,
+        };
+        let planned = plan_sequence(&mut session, &sequence, &request)?;
+        let plan = planned.plan.clone();
+        (plan, Some(planned))
+    };
     let mut report = planned.report;
     // Indexing the surface for the planner, as `grasp::plan` reports it.
     report
@@ -131,15 +161,67 @@ pub fn run(args: Args) -> anyhow::Result<()> {
             class,
         )?;
     }
-    if args.json {
-        println!(
+    let task_name = args.task.join(">");
+    match (&sequence, args.json) {
+        (None, true) => println!(
             "{}",
             serde_json::to_string_pretty(&PlanOutputJson::from(&report.output))?
-        );
-    } else {
-        print_summary(&report, &class.name, &args.task);
+        ),
+        (Some(seq), true) => println!(
+            "{}",
+            serde_json::to_string_pretty(&sequence_json(&report, seq, &args.task, p3_floor)?)?
+        ),
+        (None, false) => print_summary(&report, &class.name, &task_name),
+        (Some(seq), false) => {
+            print_summary(&report, &class.name, &task_name);
+            for (rank, factors) in seq.factors.iter().enumerate() {
+                let line: Vec<String> = factors
+                    .iter()
+                    .map(|f| format!("{} {:.3}", f.task, f.factor))
+                    .collect();
+                println!("  #{rank} task factors: {}", line.join(" · "));
+            }
+            if let Some(c) = &seq.conflict {
+                println!("  CONFLICT: {}", c.message(p3_floor));
+            }
+        }
     }
     Ok(())
+}
+
+/// The plan JSON with the sequence's fields added: `tasks`, `task_factors` (per grasp, per
+/// task) and `conflict`.
+fn sequence_json(
+    report: &PlanReport,
+    sequence: &SequencePlan,
+    tasks: &[String],
+    p3_floor: f64,
+) -> anyhow::Result<serde_json::Value> {
+    let mut value = serde_json::to_value(PlanOutputJson::from(&report.output))?;
+    let factors: Vec<serde_json::Value> = sequence
+        .factors
+        .iter()
+        .map(|fs| {
+            fs.iter()
+                .map(|f| serde_json::json!({ "task": f.task, "factor": f.factor }))
+                .collect()
+        })
+        .collect();
+    let conflict = sequence.conflict.as_ref().map(|c| {
+        serde_json::json!({
+            "task_a": c.task_a,
+            "task_b": c.task_b,
+            "best_joint_t": c.best_joint_t,
+            "proven": c.proven,
+            "message": c.message(p3_floor),
+        })
+    });
+    if let Some(object) = value.as_object_mut() {
+        object.insert("tasks".into(), serde_json::json!(tasks));
+        object.insert("task_factors".into(), serde_json::Value::Array(factors));
+        object.insert("conflict".into(), conflict.unwrap_or(serde_json::Value::Null));
+    }
+    Ok(value)
 }
 
 fn print_summary(report: &PlanReport, class: &str, task: &str) {

@@ -21,6 +21,9 @@ pub struct Args {
     /// Model store directory [default models].
     #[arg(long, env = "KEYGRASP_MODELS_DIR")]
     pub models: Option<PathBuf>,
+    /// Durable outcome store directory [default outcomes].
+    #[arg(long, env = "KEYGRASP_OUTCOMES_DIR")]
+    pub outcomes: Option<PathBuf>,
     /// Admin bearer token (prefer the environment variable: flags show in `ps`).
     #[arg(long, env = "KEYGRASP_ADMIN_TOKEN", hide_env_values = true)]
     pub admin_token: Option<String>,
@@ -47,6 +50,9 @@ impl Args {
         }
         if let Some(models) = &self.models {
             config.models_dir = models.clone();
+        }
+        if let Some(outcomes) = &self.outcomes {
+            config.outcomes_dir = outcomes.clone();
         }
         if let Some(token) = &self.admin_token {
             config.admin_token = Some(token.clone());

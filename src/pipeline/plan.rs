@@ -177,3 +177,24 @@ impl TaskScorer for crate::task_model::ResolvedModel {
         self.score(points, keypoints)
     }
 }
+
+impl TaskScorer for crate::task_model::TaskSequence {
+    fn model_id(&self) -> String {
+        crate::task_model::TaskSequence::model_id(self)
+    }
+    fn model_version(&self) -> u64 {
+        // One number cannot name several models; the first task's stands for the plan and
+        // the callers report every task's model beside it.
+        self.models().first().map_or(0, |m| m.version())
+    }
+    fn required_keypoints(&self) -> Vec<String> {
+        crate::task_model::TaskSequence::required_keypoints(self)
+    }
+    fn score_points(
+        &self,
+        points: &[Point3],
+        keypoints: &Keypoints3d,
+    ) -> Result<Vec<f64>, TaskModelError> {
+        self.score(points, keypoints)
+    }
+}

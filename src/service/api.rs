@@ -90,6 +90,19 @@ pub struct PlanGrasps {
     pub seed: u64,
     /// Score weights (w1, w2, w3); `None` for the planner's defaults.
     pub weights: Option<[f64; 3]>,
+    /// An ordered task sequence for one grasp; empty for the single `task`.
+    pub tasks: Vec<String>,
+}
+
+impl PlanGrasps {
+    /// The tasks planned for, in order: the sequence, or the single task.
+    pub fn task_list(&self) -> Vec<String> {
+        if self.tasks.is_empty() {
+            vec![self.task.clone()]
+        } else {
+            self.tasks.clone()
+        }
+    }
 }
 
 /// The answer to `PlanGrasp`.
@@ -105,6 +118,16 @@ pub struct PlannedGrasps {
     pub model_id: String,
     /// Its version; 0 for the baseline.
     pub model_version: u64,
+    /// The tasks planned for, in order.
+    pub tasks: Vec<String>,
+    /// For a sequence: each task's factor per returned grasp (rank order); empty otherwise.
+    pub task_factors: Vec<Vec<crate::task_model::TaskFactor>>,
+    /// The same for the grasp offered apart as not task-suitable.
+    pub not_task_suitable_factors: Vec<crate::task_model::TaskFactor>,
+    /// For a sequence without a grasp: the conflicting pair.
+    pub conflict: Option<crate::task_model::TaskConflict>,
+    /// Per returned grasp (rank order): its calibrated success probability.
+    pub success: Vec<crate::outcomes::SuccessEstimate>,
 }
 
 /// `ReportOutcome`.
@@ -125,6 +148,19 @@ pub struct OutcomeReport {
     /// Sent by a tool (demo, load generator, test), not by a robot that executed the grasp:
     /// counted apart and kept out of anything that learns from outcomes.
     pub synthetic: bool,
+    /// Propose the grasp's contacts as an exemplar (real, held and task met only).
+    pub propose_exemplar: bool,
+}
+
+/// What `ReportOutcome` stored.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct OutcomeStored {
+    /// Outcomes the session holds.
+    pub outcomes_recorded: u32,
+    /// The durable record's id.
+    pub outcome_id: String,
+    /// The exemplar proposal made from it, if one was asked for.
+    pub proposal_id: Option<String>,
 }
 
 /// What a closed session had done.

@@ -7,9 +7,10 @@
 //! served while it runs.
 
 use super::api::{
-    check_len, echo, ClosedSession, OpenSession, OutcomeReport, SessionLimits, MAX_ID_LEN,
-    MAX_NAME_LEN, MAX_NOTE_LEN,
+    check_len, echo, ClosedSession, OpenSession, OutcomeReport, OutcomeStored, SessionLimits,
+    MAX_ID_LEN, MAX_NAME_LEN, MAX_NOTE_LEN,
 };
+use crate::outcomes::{OutcomeKey, OutcomeRecord};
 use super::config::{ArtefactPolicy, ServiceConfig};
 use super::errors::ServiceError;
 use super::metrics;
@@ -27,7 +28,10 @@ use tokio::sync::watch;
 
 mod admin;
 mod fuse;
+mod learning;
 mod planning;
+
+pub use learning::{calibration_key, Learning};
 
 /// Success counts of one model, for the dashboard.
 #[derive(Debug, Clone, Default)]
@@ -90,6 +94,8 @@ pub struct App {
     started: Instant,
     recent_plans: Mutex<VecDeque<RecentPlan>>,
     outcomes: Mutex<BTreeMap<String, OutcomeCounts>>,
+    /// The durable outcomes, proposals and calibration, or why they could not be opened.
+    learning: learning::LearningLock,
 }
 
 impl App {
@@ -117,7 +123,22 @@ impl App {
         if let Some(models) = &models {
             metrics::register_models(&models.model_versions());
         }
-        let ready = models.is_some();
+        // Outcomes that cannot be stored durably must not be accepted: the server stays up
+        // but not ready, as with a model store that fails to load.
+        let learning = Learning::open(&config.outcomes_dir, &config.models_dir)
+            .map(Mutex::new)
+            .map_err(|err| {
+                tracing::error!(outcomes_dir = %config.outcomes_dir.display(), error = %err, "cannot open the outcome store");
+                err.to_string()
+            });
+        if let Ok(l) = &learning {
+            metrics::register_stored_outcomes(&lock(l));
+        }
+        let load_error = match (&learning, load_error) {
+            (Err(why), None) => Some(format!("outcome store: {why}")),
+            (_, e) => e,
+        };
+        let ready = models.is_some() && learning.is_ok();
         let app = App {
             config,
             sessions,
@@ -131,6 +152,7 @@ impl App {
             started: Instant::now(),
             recent_plans: Mutex::new(VecDeque::new()),
             outcomes: Mutex::new(BTreeMap::new()),
+            learning,
         };
         Ok(Arc::new(app))
     }
@@ -253,8 +275,9 @@ impl App {
         Ok(fusion)
     }
 
-    /// Records an outcome reported by the robot; returns how many the session holds.
-    pub fn report_outcome(&self, req: OutcomeReport) -> Result<u32, ServiceError> {
+    /// Records an outcome reported by the robot durably (see `learning`); returns how many
+    /// the session holds, the record's id and the proposal's, if one was asked for.
+    pub fn report_outcome(&self, req: OutcomeReport) -> Result<OutcomeStored, ServiceError> {
         if req.note.len() > MAX_NOTE_LEN {
             return Err(ServiceError::InvalidArgument(format!(
                 "note is {} bytes long, the limit is {MAX_NOTE_LEN}",
@@ -276,6 +299,33 @@ impl App {
                 req.grasp_rank, plan.grasps, plan.plan_id
             )));
         }
+        let (score, predicted_success, contacts_m) = plan
+            .grasp_details
+            .get(req.grasp_rank as usize - 1)
+            .cloned()
+            .unwrap_or_default();
+        let record = OutcomeRecord {
+            id: crate::outcomes::new_id(),
+            key: OutcomeKey {
+                class: session.object.class().name.clone(),
+                task: plan.tasks.join(">"),
+                model_id: plan.model_id.clone(),
+                model_version: plan.model_version,
+            },
+            plan_id: plan.plan_id.clone(),
+            grasp_rank: req.grasp_rank,
+            score,
+            predicted_success,
+            held: req.held,
+            task_met: req.task_met,
+            synthetic: req.synthetic,
+            note: req.note.clone(),
+            reported_unix_s: crate::outcomes::unix_now_s(),
+            contacts_m,
+            keypoints_m: plan.keypoints_m.clone(),
+        };
+        let stored_key = record.key.clone();
+        let (outcome_id, proposal_id) = self.store_outcome(record, req.propose_exemplar)?;
         session.outcomes.push(Outcome {
             plan_id: plan.plan_id.clone(),
             grasp_rank: req.grasp_rank,
@@ -286,6 +336,14 @@ impl App {
         });
         let model = format!("{}@{}", plan.model_id, plan.model_version);
         metrics::outcome(&model, req.held, req.task_met, req.synthetic);
+        if let Ok(learning) = self.learning() {
+            if let Some(counts) = learning.store.counts().get(&stored_key) {
+                metrics::stored_outcomes(&stored_key, counts);
+            }
+            if let Some(ece) = learning.store.calibration_error(&stored_key) {
+                metrics::calibration_error(&stored_key, ece);
+            }
+        }
         let mut outcomes = lock(&self.outcomes);
         let counts = outcomes.entry(model).or_default();
         if req.synthetic {
@@ -295,7 +353,11 @@ impl App {
             counts.held += u64::from(req.held);
             counts.task_met += u64::from(req.task_met);
         }
-        Ok(session.outcomes.len() as u32)
+        Ok(OutcomeStored {
+            outcomes_recorded: session.outcomes.len() as u32,
+            outcome_id,
+            proposal_id,
+        })
     }
 
     /// The session with this id (the id's length checked first).

@@ -139,6 +139,9 @@ pub struct ServiceConfig {
     pub http_addr: SocketAddr,
     /// The model store: class definitions, exemplars, task models, robot, grippers.
     pub models_dir: PathBuf,
+    /// The durable outcome store and exemplar proposals (created if missing). Outcomes
+    /// survive restarts here; the calibration prior is `<models_dir>/calibration.json`.
+    pub outcomes_dir: PathBuf,
     /// Bearer token of the admin endpoints; with none, they are refused.
     pub admin_token: Option<String>,
     /// Log format.
@@ -168,6 +171,7 @@ impl Default for ServiceConfig {
             grpc_addr: SocketAddr::from(([0, 0, 0, 0], 50051)),
             http_addr: SocketAddr::from(([0, 0, 0, 0], 8080)),
             models_dir: PathBuf::from("models"),
+            outcomes_dir: PathBuf::from("outcomes"),
             admin_token: None,
             log_format: LogFormat::Text,
             sessions: SessionLimitsConfig::default(),

@@ -297,20 +297,37 @@ pub fn plan_request_from_pb(req: &pb::PlanGraspRequest) -> Result<PlanGrasps, Se
         max_grasps: (req.max_grasps > 0).then_some(req.max_grasps),
         seed: req.seed,
         weights: req.weights.as_ref().map(|w| [w.w1, w.w2, w.w3]),
+        tasks: req.tasks.clone(),
     })
 }
 
 /// [`PlannedGrasps`] → `PlanGraspResponse`.
 pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
     let report = &planned.report;
-    pb::PlanGraspResponse {
+    let mut response = pb::PlanGraspResponse {
         plan_id: planned.plan_id.clone(),
         grasps: report
             .output
             .grasps
             .iter()
             .enumerate()
-            .map(|(i, g)| grasp_to_pb(i + 1, g))
+            .map(|(i, g)| {
+                let mut grasp = grasp_to_pb(i + 1, g);
+                if let Some(score) = grasp.score.as_mut() {
+                    score.task_factors = factors_to_pb(planned.task_factors.get(i));
+                }
+                if let Some(s) = planned.success.get(i) {
+                    grasp.success_probability = s.probability;
+                    grasp.calibration = Some(pb::CalibrationProvenance {
+                        key: s.key.clone(),
+                        method: s.method.to_string(),
+                        sim_samples: s.sim_samples,
+                        reported_samples: s.reported_samples,
+                        model_version: s.model_version,
+                    });
+                }
+                grasp
+            })
             .collect(),
         keypoints: report
             .keypoints
@@ -334,8 +351,35 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
             .iter()
             .map(|(reason, n)| (reason.key().to_string(), *n as u64))
             .collect(),
+        tasks: planned.tasks.clone(),
+        conflict: planned.conflict.as_ref().map(|c| pb::TaskConflict {
+            task_a: c.task_a.clone(),
+            task_b: c.task_b.clone(),
+            best_joint_t: c.best_joint_t,
+            proven: c.proven,
+            message: c.message(crate::grasp::PlannerConfig::default().p3_floor),
+        }),
         ..refusal_fields(&report.output)
+    };
+    if let Some(score) = response
+        .not_task_suitable
+        .as_mut()
+        .and_then(|g| g.score.as_mut())
+    {
+        score.task_factors = factors_to_pb(Some(&planned.not_task_suitable_factors));
     }
+    response
+}
+
+fn factors_to_pb(factors: Option<&Vec<crate::task_model::TaskFactor>>) -> Vec<pb::TaskFactor> {
+    factors
+        .into_iter()
+        .flatten()
+        .map(|f| pb::TaskFactor {
+            task: f.task.clone(),
+            factor: f.factor,
+        })
+        .collect()
 }
 
 /// `ReportOutcomeRequest` → [`OutcomeReport`].
@@ -348,6 +392,7 @@ pub fn outcome_from_pb(req: &pb::ReportOutcomeRequest) -> OutcomeReport {
         task_met: req.task_met,
         note: req.note.clone(),
         synthetic: req.synthetic,
+        propose_exemplar: req.propose_exemplar,
     }
 }
 
@@ -476,8 +521,11 @@ pub fn grasp_to_pb(rank: usize, grasp: &crate::grasp::Grasp) -> pb::Grasp {
             p2: grasp.score.p2,
             p3: grasp.score.p3,
             p4: grasp.score.p4,
+            task_factors: Vec::new(),
         }),
         joints_rad: grasp.joints.to_vec(),
+        success_probability: 0.0,
+        calibration: None,
     }
 }
 

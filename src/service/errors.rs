@@ -237,7 +237,8 @@ impl From<TaskModelError> for ServiceError {
             | E::CoincidingKeypoints { .. }
             | E::Borrowed { .. }
             | E::NoTrainingData { .. }
-            | E::Fit { .. } => ServiceError::InvalidArgument(message),
+            | E::Fit { .. }
+            | E::Sequence(_) => ServiceError::InvalidArgument(message),
             // Well-formed, but the state does not allow it (409 on HTTP).
             E::MissingKeypoints { .. }
             | E::ExemplarExists(_)

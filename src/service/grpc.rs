@@ -243,7 +243,11 @@ impl GraspPlanner for GrpcService {
             .await
             .map_err(ServiceError::from_join)
             .and_then(|r| r)
-            .map(|outcomes_recorded| pb::ReportOutcomeResponse { outcomes_recorded });
+            .map(|stored| pb::ReportOutcomeResponse {
+                outcomes_recorded: stored.outcomes_recorded,
+                outcome_id: stored.outcome_id,
+                proposal_id: stored.proposal_id.unwrap_or_default(),
+            });
         finish("ReportOutcome", start, result)
     }
 

@@ -84,7 +84,7 @@ enum Kind {
     Histogram,
 }
 
-const FAMILIES: [Family; 12] = [
+const FAMILIES: [Family; 14] = [
     Family {
         name: "keygrasp_rpc_requests_total",
         kind: Kind::Counter,
@@ -158,6 +158,22 @@ const FAMILIES: [Family; 12] = [
         unit: Unit::Count,
         help: "Grasp outcomes reported, by model@version, held, task_met and synthetic \
                (synthetic: made up by a tool, never used to calibrate) (count).",
+    },
+    Family {
+        name: "keygrasp_stored_outcomes",
+        kind: Kind::Gauge,
+        unit: Unit::Count,
+        help: "Outcomes in the durable store (kept across restarts), by model \
+               (class/task@version) and kind: reported (real), success (held and task met), \
+               synthetic (count).",
+    },
+    Family {
+        name: "keygrasp_calibration_error",
+        kind: Kind::Gauge,
+        unit: Unit::Count,
+        help: "Expected calibration error (10 fixed bins) of the success probabilities the \
+               server gave, against the real outcomes reported for them, by model \
+               (class/task@version); 0 until a real outcome is reported (ratio).",
     },
 ];
 
@@ -238,7 +254,41 @@ pub fn register_models(models: &[(String, u64)]) {
         }
         let _ =
             metrics::histogram!("keygrasp_retrain_duration_seconds", "model" => model_id.clone());
+        let label = format!("{model_id}@{version}");
+        for kind in ["reported", "success", "synthetic"] {
+            let _ = metrics::gauge!("keygrasp_stored_outcomes", "model" => label.clone(), "kind" => kind);
+        }
+        let _ = metrics::gauge!("keygrasp_calibration_error", "model" => label);
     }
+}
+
+/// Sets the stored-outcome gauges of every key the durable store holds.
+pub fn register_stored_outcomes(learning: &crate::service::app::Learning) {
+    for (key, counts) in learning.store.counts() {
+        stored_outcomes(key, counts);
+        if let Some(ece) = learning.store.calibration_error(key) {
+            calibration_error(key, ece);
+        }
+    }
+}
+
+/// Sets one key's stored-outcome gauges.
+pub fn stored_outcomes(key: &crate::outcomes::OutcomeKey, counts: &crate::outcomes::OutcomeCounts) {
+    let label = format!("{}@{}", key.model_id, key.model_version);
+    for (kind, n) in [
+        ("reported", counts.reported),
+        ("success", counts.success),
+        ("synthetic", counts.synthetic),
+    ] {
+        metrics::gauge!("keygrasp_stored_outcomes", "model" => label.clone(), "kind" => kind)
+            .set(n as f64);
+    }
+}
+
+/// Sets one key's calibration error.
+pub fn calibration_error(key: &crate::outcomes::OutcomeKey, ece: f64) {
+    let label = format!("{}@{}", key.model_id, key.model_version);
+    metrics::gauge!("keygrasp_calibration_error", "model" => label).set(ece);
 }
 
 /// Records one finished RPC.

@@ -18,6 +18,14 @@ pub struct PlanSummary {
     pub model_version: u64,
     /// Number of grasps returned.
     pub grasps: usize,
+    /// The tasks planned for, in order (one for a single task).
+    pub tasks: Vec<String>,
+    /// Per returned grasp (rank order): its score total, the success probability given
+    /// and its contacts, world frame, metres, so an outcome can be calibrated and proposed
+    /// as an exemplar.
+    pub grasp_details: Vec<(f64, f64, Vec<[f64; 3]>)>,
+    /// The keypoints the plan used, world frame, metres.
+    pub keypoints_m: std::collections::BTreeMap<String, [f64; 3]>,
 }
 
 /// What the robot reported after executing a grasp.

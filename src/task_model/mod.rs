@@ -10,6 +10,7 @@
 //! - [`exemplar`]: the expert's demonstration, validation and content-derived ids.
 //! - [`model`]: [`TaskModel`], serialised JSON, and scoring.
 //! - [`train`]: fitting a model from exemplars (Dirichlet-process by default, EM selectable).
+//! - [`sequence`]: several tasks on one grasp, `P3 = ∏_j T_j` (eq. 5), and their conflicts.
 //! - [`registry`]: every model of a model store, borrowing between classes (H2), and the
 //!   add/delete/retrain core the HTTP service wraps.
 //! - shipped exemplars: generated from sim's training instances by `tools::defaults`, a tool.
@@ -21,11 +22,13 @@ pub mod encoding;
 pub mod exemplar;
 pub mod model;
 pub mod registry;
+pub mod sequence;
 pub mod train;
 
 pub use exemplar::Exemplar;
 pub use model::{KeypointDensity, LinkModel, TaskModel};
 pub use registry::{AddedExemplar, ModelRegistry, Reconciled, ResolvedModel};
+pub use sequence::{TaskConflict, TaskFactor, TaskSequence};
 pub use train::{train, train_with, FitMethod, TrainConfig};
 
 use crate::keypoints::KeypointError;
@@ -157,6 +160,9 @@ pub enum TaskModelError {
     /// Reading or writing the model store failed.
     #[error("model store: {0}")]
     Store(#[from] StoreError),
+    /// A task sequence that cannot be planned for (empty, repeated task, mixed classes).
+    #[error("task sequence: {0}")]
+    Sequence(String),
 }
 
 #[cfg(test)]

@@ -32,6 +32,11 @@ pub struct TestServer {
 pub fn test_config(models_dir: PathBuf) -> ServiceConfig {
     let mut config = ServiceConfig {
         models_dir,
+        // Each server its own outcome store: outcomes must not leak between tests.
+        outcomes_dir: std::env::temp_dir().join(format!(
+            "keygrasp-test-outcomes-{:032x}",
+            rand::random::<u128>()
+        )),
         admin_token: Some(ADMIN_TOKEN.into()),
         max_http_body_bytes: 64 << 10,
         ..ServiceConfig::default()

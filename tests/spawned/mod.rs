@@ -48,12 +48,20 @@ impl Spawned {
     /// Starts the server binary on `models_dir` with loopback port-0 listeners and waits
     /// (at most 60 s) for its "keygrasp serving" log line.
     pub fn start(models_dir: &Path, log_path: &Path) -> Spawned {
+        // A fresh outcome store beside the log: outcomes must not leak between tests.
+        Self::start_with_outcomes(models_dir, &log_path.with_extension("outcomes"), log_path)
+    }
+
+    /// [`Spawned::start`] with the durable outcome store in `outcomes_dir` (a restart on
+    /// the same directory finds the outcomes of the previous process).
+    pub fn start_with_outcomes(models_dir: &Path, outcomes_dir: &Path, log_path: &Path) -> Spawned {
         let mut child = Command::new(env!("CARGO_BIN_EXE_keygrasp"))
             .arg("serve")
             .env_remove("KEYGRASP_CONFIG")
             .env("KEYGRASP_GRPC_ADDR", "127.0.0.1:0")
             .env("KEYGRASP_HTTP_ADDR", "127.0.0.1:0")
             .env("KEYGRASP_MODELS_DIR", models_dir)
+            .env("KEYGRASP_OUTCOMES_DIR", outcomes_dir)
             .env("KEYGRASP_LOG_FORMAT", "json")
             .env("KEYGRASP_ADMIN_TOKEN", ADMIN_TOKEN)
             .env("RUST_LOG", "info")

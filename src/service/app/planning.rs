@@ -4,7 +4,7 @@
 use super::{App, RecentPlan};
 use crate::grasp::{Gripper, PlannerConfig};
 use crate::keypoints::ClassDef;
-use crate::pipeline::{PlanRequest, SessionPlan, TaskScorer};
+use crate::pipeline::{plan_sequence, PlanRequest, SessionPlan, TaskScorer};
 use crate::robot::Reachability;
 use crate::service::api::{check_len, echo, PlanGrasps, PlannedGrasps, MAX_NAME_LEN};
 use crate::service::artefacts;
@@ -13,7 +13,7 @@ use crate::service::errors::ServiceError;
 use crate::service::metrics;
 use crate::service::session::{PlanSummary, Session};
 use crate::service::sessions::lock;
-use crate::task_model::ResolvedModel;
+use crate::task_model::{ResolvedModel, TaskSequence};
 use std::sync::{Arc, Mutex};
 use std::time::Instant;
 
@@ -24,6 +24,21 @@ impl App {
     /// Plans grasps for a task on a session's fused frames, off the async workers.
     pub async fn plan(self: &Arc<Self>, req: PlanGrasps) -> Result<PlannedGrasps, ServiceError> {
         check_len("task", &req.task, MAX_NAME_LEN)?;
+        for task in &req.tasks {
+            check_len("tasks", task, MAX_NAME_LEN)?;
+        }
+        if !req.tasks.is_empty() && !req.task.is_empty() && req.task != req.tasks[0] {
+            return Err(ServiceError::InvalidArgument(format!(
+                "task {} and tasks [{}] disagree: with a sequence, leave task empty or set it to the first",
+                echo(&req.task),
+                req.tasks.iter().map(|t| echo(t)).collect::<Vec<_>>().join(", ")
+            )));
+        }
+        if !req.tasks.is_empty() && req.baseline {
+            return Err(ServiceError::InvalidArgument(
+                "the baseline has no task term: a task sequence needs the task-model mode".into(),
+            ));
+        }
         let session = self.session(&req.session_id)?;
         let config = self.planner_config(&req)?;
         let app = self.clone();
@@ -66,7 +81,7 @@ impl App {
         Ok(config)
     }
 
-    /// Resolves the model, plans on the session's object and records the plan.
+    /// Resolves the model(s), plans on the session's object and records the plan.
     fn plan_on(
         &self,
         session: &Mutex<Session>,
@@ -76,13 +91,16 @@ impl App {
         let models = self.models()?;
         let mut session = lock(session);
         let class = session.object.class().clone();
-        if !class.tasks.contains(&req.task) {
-            return Err(ServiceError::NotFound(format!(
-                "class {:?} has no task {}; its tasks are {}",
-                class.name,
-                echo(&req.task),
-                class.tasks.join(", ")
-            )));
+        let tasks = req.task_list();
+        for task in &tasks {
+            if !class.tasks.contains(task) {
+                return Err(ServiceError::NotFound(format!(
+                    "class {:?} has no task {}; its tasks are {}",
+                    class.name,
+                    echo(task),
+                    class.tasks.join(", ")
+                )));
+            }
         }
         if session.object.frames_fused() == 0 {
             return Err(ServiceError::FailedPrecondition(
@@ -98,33 +116,64 @@ impl App {
         .with_table(Some(*session.object.table()));
         // The registry as it is now: an upload during this plan does not change it.
         let registry = models.registry();
-        let resolved: Option<ResolvedModel> = if config.baseline {
-            // The baseline ignores the model, but reports its scores when there is one.
-            registry.resolve(&class.name, &req.task).ok()
+        let mut sequence_parts = None;
+        let plan = if req.tasks.is_empty() {
+            let resolved: Option<ResolvedModel> = if config.baseline {
+                // The baseline ignores the model, but reports its scores when there is one.
+                registry.resolve(&class.name, &req.task).ok()
+            } else {
+                Some(registry.resolve(&class.name, &req.task)?)
+            };
+            let request = PlanRequest {
+                model: resolved.as_ref().map(|m| m as &dyn TaskScorer),
+                gripper: &gripper,
+                reach: &reach,
+                config,
+            };
+            tracing::info_span!("plan_grasps").in_scope(|| session.object.plan(&request))?
         } else {
-            Some(registry.resolve(&class.name, &req.task)?)
+            let sequence = TaskSequence::new(
+                tasks
+                    .iter()
+                    .map(|t| registry.resolve(&class.name, t))
+                    .collect::<Result<Vec<_>, _>>()?,
+            )?;
+            let request = PlanRequest {
+                model: None,
+                gripper: &gripper,
+                reach: &reach,
+                config,
+            };
+            let planned = tracing::info_span!("plan_sequence")
+                .in_scope(|| plan_sequence(&mut session.object, &sequence, &request))?;
+            sequence_parts = Some((
+                planned.factors,
+                planned.not_task_suitable_factors.unwrap_or_default(),
+                planned.conflict,
+            ));
+            planned.plan
         };
-        let request = PlanRequest {
-            model: resolved.as_ref().map(|m| m as &dyn TaskScorer),
-            gripper: &gripper,
-            reach: &reach,
-            config,
-        };
-        let plan = tracing::info_span!("plan_grasps").in_scope(|| session.object.plan(&request))?;
-        let planned = self.record(&mut session, req, plan.report.clone(), &plan);
+        let mut planned = self.record(&mut session, req, plan.report.clone(), &plan, &class.name)?;
+        if let Some((factors, apart, conflict)) = sequence_parts {
+            planned.task_factors = factors;
+            planned.not_task_suitable_factors = apart;
+            planned.conflict = conflict;
+        }
         drop(session);
         self.remember(req, &planned, &plan, &gripper, &class);
         Ok(planned)
     }
 
-    /// Gives the plan an id, keeps its summary in the session and counts it.
+    /// Gives the plan an id and its grasps their success probabilities, keeps its summary
+    /// in the session and counts it.
     fn record(
         &self,
         session: &mut Session,
         req: &PlanGrasps,
         report: crate::pipeline::PlanReport,
         plan: &SessionPlan,
-    ) -> PlannedGrasps {
+        class: &str,
+    ) -> Result<PlannedGrasps, ServiceError> {
         for (stage, ms) in report.timings.stages() {
             metrics::stage_ms(stage, ms);
         }
@@ -138,10 +187,16 @@ impl App {
             ("task_model", format!("{model_id}@{model_version}"))
         };
         metrics::plan(mode, &label);
+        let tasks = req.task_list();
+        let scores: Vec<f64> = report.output.grasps.iter().map(|g| g.score.total).collect();
+        // The baseline's score has no task term; its outcomes are counted under "baseline"
+        // and its probability comes from the same (class, task) calibration.
+        let success = self.success_estimates(class, &tasks, model_version, &scores)?;
         let plan_id = new_plan_id();
+        let point = |p: &crate::geometry::Point3| [p.x, p.y, p.z];
         session.plans.push(PlanSummary {
             plan_id: plan_id.clone(),
-            task: req.task.clone(),
+            task: tasks.join(">"),
             model_id: if report.baseline {
                 "baseline".into()
             } else {
@@ -149,14 +204,38 @@ impl App {
             },
             model_version,
             grasps: report.output.grasps.len(),
+            tasks: tasks.clone(),
+            grasp_details: report
+                .output
+                .grasps
+                .iter()
+                .zip(&success)
+                .map(|(g, s)| {
+                    (
+                        g.score.total,
+                        s.probability,
+                        g.contacts.iter().map(|c| point(&c.point)).collect(),
+                    )
+                })
+                .collect(),
+            keypoints_m: report
+                .keypoints
+                .iter()
+                .map(|(k, p)| (k.clone(), point(p)))
+                .collect(),
         });
-        PlannedGrasps {
+        Ok(PlannedGrasps {
             plan_id,
             missing_keypoints: plan.perception.keypoints.missing.clone(),
             report,
             model_id,
             model_version,
-        }
+            tasks,
+            task_factors: Vec::new(),
+            not_task_suitable_factors: Vec::new(),
+            conflict: None,
+            success,
+        })
     }
 
     /// Keeps the plan (and, unless the policy is off, its artefacts) for the dashboard.
@@ -184,7 +263,7 @@ impl App {
             plan_id: planned.plan_id.clone(),
             session_id: req.session_id.clone(),
             object_class: class.name.clone(),
-            task: req.task.clone(),
+            task: planned.tasks.join(">"),
             model_id: if report.baseline {
                 "baseline".into()
             } else {

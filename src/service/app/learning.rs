@@ -1,0 +1,217 @@
+//! Outcomes that teach, on the service: the durable outcome store, the calibrator that gives
+//! every returned grasp its success probability, and the exemplar proposals an admin decides.
+//! The core lives in `crate::outcomes`; this file holds the locks and the service's errors.
+
+use super::App;
+use crate::outcomes::{
+    CalibrationFile, CalibrationSample, Calibrator, OutcomeError, OutcomeKey, OutcomeRecord,
+    OutcomeStore, Proposal, ProposalStatus, ProposalStore, SuccessEstimate, CALIBRATION_FILE,
+};
+use crate::service::errors::ServiceError;
+use crate::service::sessions::lock;
+use crate::task_model::Exemplar;
+use std::path::Path;
+use std::sync::{Arc, Mutex};
+
+/// The outcome store, the proposals and the calibrator, behind one lock.
+#[derive(Debug)]
+pub struct Learning {
+    /// Every stored outcome.
+    pub store: OutcomeStore,
+    /// Exemplar proposals.
+    pub proposals: ProposalStore,
+    /// Prior plus real reports.
+    pub calibrator: Calibrator,
+}
+
+impl Learning {
+    /// Opens the stores under `outcomes_dir` and the prior in `models_dir`, and feeds every
+    /// real stored outcome to the calibrator.
+    pub fn open(outcomes_dir: &Path, models_dir: &Path) -> Result<Self, OutcomeError> {
+        let store = OutcomeStore::open(outcomes_dir)?;
+        if store.was_reconciled() {
+            tracing::info!(dir = %outcomes_dir.display(), "outcome index recounted from the records");
+        }
+        let proposals = ProposalStore::open(&outcomes_dir.join("proposals"))?;
+        let prior = CalibrationFile::load(&models_dir.join(CALIBRATION_FILE))?;
+        if prior.is_none() {
+            tracing::warn!("no {CALIBRATION_FILE} in the model store: success probabilities rest on reported outcomes only");
+        }
+        let mut calibrator = Calibrator::new(prior);
+        for r in store.records().iter().filter(|r| !r.synthetic) {
+            calibrator.report(
+                &calibration_key(&r.key.class, &r.key.task),
+                r.key.model_version,
+                CalibrationSample {
+                    score: r.score,
+                    success: r.success(),
+                },
+            );
+        }
+        Ok(Learning {
+            store,
+            proposals,
+            calibrator,
+        })
+    }
+}
+
+/// `class/task` (or `class/a>b` for a sequence).
+pub fn calibration_key(class: &str, task: &str) -> String {
+    format!("{class}/{task}")
+}
+
+impl App {
+    pub(crate) fn learning(&self) -> Result<std::sync::MutexGuard<'_, Learning>, ServiceError> {
+        match &self.learning {
+            Ok(l) => Ok(lock(l)),
+            Err(why) => Err(ServiceError::Unavailable(format!(
+                "the outcome store is not open: {why}"
+            ))),
+        }
+    }
+
+    /// The success probability of each score for a plan of `tasks` on `class` by a model of
+    /// `model_version`.
+    pub fn success_estimates(
+        &self,
+        class: &str,
+        tasks: &[String],
+        model_version: u64,
+        scores: &[f64],
+    ) -> Result<Vec<SuccessEstimate>, ServiceError> {
+        let learning = self.learning()?;
+        let key = calibration_key(class, &tasks.join(">"));
+        let prior_key = calibration_key(class, tasks.first().map_or("", |t| t.as_str()));
+        Ok(scores
+            .iter()
+            .map(|&s| learning.calibrator.estimate(&key, &prior_key, model_version, s))
+            .collect())
+    }
+
+    /// Stores an outcome durably; a real one updates the calibration, and may propose its
+    /// contacts as an exemplar. Returns the record's and the proposal's ids.
+    pub(crate) fn store_outcome(
+        &self,
+        record: OutcomeRecord,
+        propose: bool,
+    ) -> Result<(String, Option<String>), ServiceError> {
+        if propose && !(record.success() && !record.synthetic) {
+            return Err(ServiceError::InvalidArgument(
+                "propose_exemplar needs a real outcome (synthetic false) with held and task_met"
+                    .into(),
+            ));
+        }
+        if propose && record.key.task.contains('>') {
+            return Err(ServiceError::InvalidArgument(
+                "a task sequence's grasp cannot be proposed as one task's exemplar; plan the single task".into(),
+            ));
+        }
+        let mut learning = self.learning()?;
+        learning.store.append(record.clone()).map_err(outcome_error)?;
+        if !record.synthetic {
+            learning.calibrator.report(
+                &calibration_key(&record.key.class, &record.key.task),
+                record.key.model_version,
+                CalibrationSample {
+                    score: record.score,
+                    success: record.success(),
+                },
+            );
+        }
+        let proposal_id = if propose {
+            let exemplar = Exemplar {
+                id: String::new(),
+                class: record.key.class.clone(),
+                task: record.key.task.clone(),
+                keypoints: record
+                    .keypoints_m
+                    .iter()
+                    .map(|(k, p)| (k.clone(), crate::geometry::Point3::new(p[0], p[1], p[2])))
+                    .collect(),
+                grasp_points: record
+                    .contacts_m
+                    .iter()
+                    .map(|p| crate::geometry::Point3::new(p[0], p[1], p[2]))
+                    .collect(),
+                surface_points: None,
+            };
+            let proposal = Proposal {
+                id: crate::outcomes::new_id(),
+                outcome_id: record.id.clone(),
+                exemplar,
+                score: record.score,
+                status: ProposalStatus::Pending,
+                proposed_unix_s: crate::outcomes::unix_now_s(),
+                decided_unix_s: None,
+                approved_as: None,
+            };
+            let id = proposal.id.clone();
+            learning.proposals.add(proposal).map_err(outcome_error)?;
+            Some(id)
+        } else {
+            None
+        };
+        Ok((record.id, proposal_id))
+    }
+
+    /// Every proposal.
+    pub fn proposals(&self) -> Result<Vec<Proposal>, ServiceError> {
+        Ok(self.learning()?.proposals.list())
+    }
+
+    /// Approves a pending proposal: its exemplar is added and the model retrained exactly as
+    /// an upload is; the proposal then records the new exemplar and model version.
+    pub async fn approve_proposal(self: &Arc<Self>, id: &str) -> Result<Proposal, ServiceError> {
+        let exemplar = self
+            .learning()?
+            .proposals
+            .pending(id)
+            .map_err(outcome_error)?
+            .exemplar
+            .clone();
+        let added = self.add_exemplar(exemplar).await?;
+        self.learning()?
+            .proposals
+            .decide(
+                id,
+                ProposalStatus::Approved,
+                Some((added.exemplar_id, added.model.version)),
+            )
+            .map_err(outcome_error)
+    }
+
+    /// Rejects a pending proposal (kept, never used).
+    pub fn reject_proposal(&self, id: &str) -> Result<Proposal, ServiceError> {
+        self.learning()?
+            .proposals
+            .decide(id, ProposalStatus::Rejected, None)
+            .map_err(outcome_error)
+    }
+
+    /// Outcome counts per key, from the durable store.
+    pub fn stored_outcome_counts(
+        &self,
+    ) -> Result<Vec<(OutcomeKey, crate::outcomes::OutcomeCounts)>, ServiceError> {
+        Ok(self
+            .learning()?
+            .store
+            .counts()
+            .iter()
+            .map(|(k, c)| (k.clone(), *c))
+            .collect())
+    }
+}
+
+/// The service status of an outcome error.
+pub fn outcome_error(err: OutcomeError) -> ServiceError {
+    match err {
+        OutcomeError::Store(e) => e.into(),
+        OutcomeError::Invalid(m) => ServiceError::InvalidArgument(m),
+        e @ OutcomeError::NotFound(_) => ServiceError::NotFound(e.to_string()),
+        e @ OutcomeError::NotPending { .. } => ServiceError::FailedPrecondition(e.to_string()),
+    }
+}
+
+/// Lock type for [`App::learning`].
+pub type LearningLock = Result<Mutex<Learning>, String>;
