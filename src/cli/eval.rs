@@ -42,6 +42,10 @@ pub struct Args {
     /// Model directory.
     #[arg(long, default_value = "models")]
     models: PathBuf,
+    /// Also write the success-calibration prior fitted on every task-model trial here (the
+    /// server's `models/calibration.json`).
+    #[arg(long)]
+    calibration_out: Option<PathBuf>,
     /// Render the views at the D415's full 1280×720 instead of 640×360 (slower).
     #[arg(long)]
     full_res: bool,
@@ -254,6 +258,30 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
     std::fs::write(args.out.join("report.md"), report.markdown())?;
+    let calibration_trials: Vec<Trial> = report
+        .trials
+        .iter()
+        .chain(sweep.values().flat_map(|(_, t)| t.iter()))
+        .cloned()
+        .collect();
+    let generated_by = format!(
+        "keygrasp eval --trials {} --sweep-trials {} --seed {}",
+        args.trials, args.sweep_trials, args.seed
+    );
+    let calibration = keygrasp::eval::calibration::write(
+        &calibration_trials,
+        &args.out,
+        args.calibration_out.as_deref(),
+        &generated_by,
+    )?;
+    println!(
+        "success calibration: ECE {} on {} held-out trials (10 bins, pooled over models); {}",
+        calibration
+            .ece
+            .map_or("n/a".to_string(), |e| format!("{e:.3}")),
+        calibration.held_out,
+        args.out.join("reliability.png").display()
+    );
     std::fs::write(
         args.out.join("report.json"),
         serde_json::to_vec_pretty(&report)?,

@@ -10,6 +10,8 @@
 //!   reports, and [`agreement`] compares the two judges grasp by grasp.
 //! - [`protocol`]: the trials of Table I and Fig. 5 and the H3 sweep; [`report`] lays them
 //!   out like Table I with the paper's figures beside ours.
+//! - [`calibration`]: the success calibration's held-out reliability (ECE, diagram) and
+//!   the prior the server ships.
 //! - [`real_objects`]: the same protocol on real scanned objects (`sim::ycb`).
 //!
 //! Departures from the paper: no physical robot. The quasi-static judge has no dynamics: the
@@ -18,6 +20,7 @@
 //! part labels and a 5 mm hand footprint margin rather than by eye. A trial whose planner returns no grasp counts as a failure (unstable, unsuitable).
 
 pub mod agreement;
+pub mod calibration;
 pub mod hold;
 pub mod judge;
 pub mod physics;

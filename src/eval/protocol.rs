@@ -96,6 +96,8 @@ pub struct JudgedGrasp {
     pub world_from_tcp: crate::geometry::Isometry3,
     /// Opening before closing, metres.
     pub width_m: f64,
+    /// The planner's score (eq. 2 total): what the success calibration maps to a probability.
+    pub score: f64,
 }
 
 /// One scene and every model's result on it.
@@ -358,6 +360,7 @@ impl Bench<'_> {
                 trial.grasp = Some(JudgedGrasp {
                     world_from_tcp: g.world_from_tcp,
                     width_m: g.width_m,
+                    score: g.score.total,
                 });
             }
             results.push(trial);

@@ -234,6 +234,21 @@ impl Calibrator {
         &self.prior
     }
 
+    /// Real reported samples per (key, model version).
+    pub fn reported(&self) -> &BTreeMap<(String, u64), Vec<CalibrationSample>> {
+        &self.reported
+    }
+
+    /// The samples a fit for `key` at `model_version` rests on: the prior's, then the
+    /// reports'.
+    pub fn samples(&self, key: &str, model_version: u64) -> Vec<CalibrationSample> {
+        let mut samples = self.prior.get(key).cloned().unwrap_or_default();
+        if let Some(r) = self.reported.get(&(key.to_string(), model_version)) {
+            samples.extend_from_slice(r);
+        }
+        samples
+    }
+
     /// The success probability of a grasp scoring `score` for `key` (`class/task`, or
     /// `class/a>b` for a sequence, whose prior is `prior_key`, its first task's).
     pub fn estimate(

@@ -8,6 +8,8 @@
 //!   per (class, task), fitted on the simulated evaluation's trials (the prior shipped in
 //!   `models/calibration.json`) and updated with real reported outcomes. Synthetic outcomes
 //!   are counted and never learned from.
+//! - [`reliability`]: the held-out reliability of a calibration, its expected calibration
+//!   error and its diagram.
 //! - [`proposals`]: a real success may propose its contacts as an exemplar; an admin
 //!   approves (which retrains as an upload does) or rejects it.
 //!
@@ -17,6 +19,7 @@
 
 pub mod calibration;
 pub mod proposals;
+pub mod reliability;
 pub mod store;
 
 pub use calibration::{
@@ -24,6 +27,9 @@ pub use calibration::{
     SuccessEstimate, CALIBRATION_FILE,
 };
 pub use proposals::{Proposal, ProposalStatus, ProposalStore};
+pub use reliability::{
+    held_out_predictions, reliability_bins, reliability_png, ReliabilityBin, RELIABILITY_BINS,
+};
 pub use store::{OutcomeCounts, OutcomeKey, OutcomeRecord, OutcomeStore};
 
 use crate::store::StoreError;

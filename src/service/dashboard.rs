@@ -41,6 +41,7 @@ pub fn render(app: &App, show_plans: bool) -> String {
     sessions_section(app, &mut html);
     models_section(app, &mut html);
     outcomes_section(app, &mut html);
+    calibration_section(app, &mut html);
     plans_section(app, show_plans, &mut html);
     html.push_str("</body></html>");
     html
@@ -126,6 +127,45 @@ fn outcomes_section(app: &App, html: &mut String) {
             );
         }
         html.push_str("</table>");
+    }
+}
+
+fn calibration_section(app: &App, html: &mut String) {
+    html.push_str("<h2>Success calibration (isotonic, per model)</h2>");
+    html.push_str("<p class=\"muted\">Reliability on a held-out half of each model's samples (simulated prior plus real reports): bars are the observed success rate per bin of predicted probability, red ticks the mean prediction, grey the diagonal of perfect calibration.</p>");
+    match app.calibration_views() {
+        Ok(views) => {
+            html.push_str("<div class=\"plans\">");
+            for v in views {
+                let ece = v
+                    .held_out_ece
+                    .map_or("–".to_string(), |e| format!("{e:.3}"));
+                let (class, task) = v.key.split_once('/').unwrap_or((&v.key, ""));
+                let _ = write!(
+                    html,
+                    "<div class=\"plan\"><b>{}</b> v{}<br>{} sim · {} reported · ECE {}<br>",
+                    escape(&v.key),
+                    v.model_version,
+                    v.sim_samples,
+                    v.reported_samples,
+                    ece
+                );
+                if v.sim_samples + v.reported_samples >= 2 {
+                    let _ = write!(
+                        html,
+                        "<img src=\"/v1/calibration/{}/{}/reliability.png\" alt=\"reliability of {}\">",
+                        escape(class),
+                        escape(task),
+                        escape(&v.key)
+                    );
+                }
+                html.push_str("</div>");
+            }
+            html.push_str("</div>");
+        }
+        Err(err) => {
+            let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
+        }
     }
 }
 

@@ -9,6 +9,7 @@
 use super::app::App;
 use super::config::ArtefactPolicy;
 use super::errors::ServiceError;
+use super::http_learning as learning;
 use super::{dashboard, metrics, openapi};
 use axum::body::Bytes;
 use axum::extract::{DefaultBodyLimit, MatchedPath, Path, Request, State};
@@ -38,6 +39,20 @@ pub fn router(app: Arc<App>) -> Router {
         .route(
             "/v1/exemplars/{id}",
             get(get_exemplar).delete(delete_exemplar),
+        )
+        .route("/v1/proposals", get(learning::list_proposals))
+        .route(
+            "/v1/proposals/{id}/approve",
+            axum::routing::post(learning::approve_proposal),
+        )
+        .route(
+            "/v1/proposals/{id}/reject",
+            axum::routing::post(learning::reject_proposal),
+        )
+        .route("/v1/outcomes", get(learning::list_outcomes))
+        .route(
+            "/v1/calibration/{class}/{task}/reliability.png",
+            get(learning::reliability_png),
         )
         .layer(DefaultBodyLimit::max(limit))
         .layer(middleware::from_fn(observe))
@@ -75,13 +90,20 @@ fn route_label(path: &str) -> &'static str {
         "/v1/models/{class}/{task}" => "/v1/models/{class}/{task}",
         "/v1/exemplars" => "/v1/exemplars",
         "/v1/exemplars/{id}" => "/v1/exemplars/{id}",
+        "/v1/proposals" => "/v1/proposals",
+        "/v1/proposals/{id}/approve" => "/v1/proposals/{id}/approve",
+        "/v1/proposals/{id}/reject" => "/v1/proposals/{id}/reject",
+        "/v1/outcomes" => "/v1/outcomes",
+        "/v1/calibration/{class}/{task}/reliability.png" => {
+            "/v1/calibration/{class}/{task}/reliability.png"
+        }
         _ => "other",
     }
 }
 
 /// Checks `Authorization: Bearer <token>` against the configured admin token in constant
 /// time. With no token configured, admin calls are refused outright.
-fn require_admin(app: &App, headers: &HeaderMap) -> Result<(), ServiceError> {
+pub(crate) fn require_admin(app: &App, headers: &HeaderMap) -> Result<(), ServiceError> {
     let Some(expected) = app.config.admin_token.as_deref() else {
         return Err(ServiceError::PermissionDenied(
             "admin endpoints are disabled: the server has no admin_token configured".into(),

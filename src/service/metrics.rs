@@ -42,7 +42,7 @@ pub const RPCS: [&str; 6] = [
 ];
 
 /// Every HTTP route pattern, as the `route` label names it (`other` for unknown paths).
-pub const HTTP_ROUTES: [&str; 12] = [
+pub const HTTP_ROUTES: [&str; 17] = [
     "/",
     "/plans/{plan_id}/heatmap.png",
     "/plans/{plan_id}/surface.ply",
@@ -54,6 +54,11 @@ pub const HTTP_ROUTES: [&str; 12] = [
     "/v1/models/{class}/{task}",
     "/v1/exemplars",
     "/v1/exemplars/{id}",
+    "/v1/proposals",
+    "/v1/proposals/{id}/approve",
+    "/v1/proposals/{id}/reject",
+    "/v1/outcomes",
+    "/v1/calibration/{class}/{task}/reliability.png",
     "other",
 ];
 

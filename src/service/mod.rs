@@ -22,6 +22,7 @@ pub mod deadline;
 pub mod errors;
 pub mod grpc;
 pub mod http;
+pub mod http_learning;
 pub mod metrics;
 pub mod models;
 pub mod openapi;

@@ -215,3 +215,78 @@ pub fn outcome_error(err: OutcomeError) -> ServiceError {
 
 /// Lock type for [`App::learning`].
 pub type LearningLock = Result<Mutex<Learning>, String>;
+
+/// One (class, task)'s calibration as the dashboard shows it.
+#[derive(Debug, Clone)]
+pub struct CalibrationView {
+    /// `class/task`.
+    pub key: String,
+    /// The model version whose reports count.
+    pub model_version: u64,
+    /// Simulated samples.
+    pub sim_samples: usize,
+    /// Real reported samples of that version.
+    pub reported_samples: usize,
+    /// Held-out ECE (10 bins) of its samples split in two, if there are enough.
+    pub held_out_ece: Option<f64>,
+}
+
+impl App {
+    /// Every loaded (class, task)'s calibration.
+    pub fn calibration_views(&self) -> Result<Vec<CalibrationView>, ServiceError> {
+        let rows = self.models()?.rows();
+        let learning = self.learning()?;
+        Ok(rows
+            .iter()
+            .map(|row| {
+                let key = calibration_key(&row.class, &row.task);
+                let samples = learning.calibrator.samples(&key, row.version);
+                let prior = learning.calibrator.prior().get(&key).map_or(0, Vec::len);
+                let held = held_out(&key, samples);
+                CalibrationView {
+                    model_version: row.version,
+                    sim_samples: prior,
+                    reported_samples: learning
+                        .calibrator
+                        .reported()
+                        .get(&(key.clone(), row.version))
+                        .map_or(0, Vec::len),
+                    held_out_ece: crate::outcomes::expected_calibration_error(
+                        &held,
+                        crate::outcomes::RELIABILITY_BINS,
+                    ),
+                    key,
+                }
+            })
+            .collect())
+    }
+
+    /// The reliability diagram (PNG) of one (class, task)'s calibration on the current model
+    /// version: its prior and reported samples split in two, fitted on one half, judged on
+    /// the other.
+    pub fn reliability_png(&self, class: &str, task: &str) -> Result<Vec<u8>, ServiceError> {
+        let row = self.model(class, task)?;
+        let key = calibration_key(&row.class, &row.task);
+        let samples = self.learning()?.calibrator.samples(&key, row.version);
+        if samples.len() < 2 {
+            return Err(ServiceError::NotFound(format!(
+                "{key} has {} calibration samples: too few for a reliability diagram",
+                samples.len()
+            )));
+        }
+        let bins = crate::outcomes::reliability_bins(
+            &held_out(&key, samples),
+            crate::outcomes::RELIABILITY_BINS,
+        );
+        crate::outcomes::reliability_png(&bins, 320).map_err(outcome_error)
+    }
+}
+
+fn held_out(key: &str, samples: Vec<CalibrationSample>) -> Vec<(f64, bool)> {
+    let mut map = std::collections::BTreeMap::new();
+    map.insert(key.to_string(), samples);
+    crate::outcomes::held_out_predictions(&map)
+        .into_iter()
+        .map(|(_, p, s)| (p, s))
+        .collect()
+}
