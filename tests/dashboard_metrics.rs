@@ -394,6 +394,7 @@ async fn every_dashboard_query_is_backed_by_a_metric_of_the_real_server() {
             task_met: true,
             note: "tests/dashboard_metrics.rs".into(),
             synthetic: true,
+            propose_exemplar: false,
         })
         .await
         .unwrap();

@@ -111,13 +111,25 @@ async fn outcomes_survive_a_restart_and_an_approved_proposal_retrains() {
     // A synthetic outcome may not propose, and is counted but not learned from.
     let refused = grpc.report_outcome(report(true, true)).await.unwrap_err();
     assert_eq!(refused.code(), tonic::Code::InvalidArgument);
-    let synthetic = grpc.report_outcome(report(true, false)).await.unwrap().into_inner();
+    let synthetic = grpc
+        .report_outcome(report(true, false))
+        .await
+        .unwrap()
+        .into_inner();
     assert!(synthetic.proposal_id.is_empty());
-    let real = grpc.report_outcome(report(false, true)).await.unwrap().into_inner();
+    let real = grpc
+        .report_outcome(report(false, true))
+        .await
+        .unwrap()
+        .into_inner();
     assert_eq!(real.outcome_id.len(), 32);
     assert_eq!(real.proposal_id.len(), 32);
     let (_, second) = plan(&mut grpc).await;
-    assert_eq!(reported_samples(&second), 1, "the synthetic outcome was learned from");
+    assert_eq!(
+        reported_samples(&second),
+        1,
+        "the synthetic outcome was learned from"
+    );
     // Killed without warning: what was acknowledged is on disk.
     server.kill9();
 
@@ -135,7 +147,10 @@ async fn outcomes_survive_a_restart_and_an_approved_proposal_retrains() {
     assert_eq!(rows[0]["class"], "cup");
     assert_eq!(rows[0]["task"], "handover");
     assert_eq!(rows[0]["model_version"], version);
-    assert_eq!((rows[0]["reported"].as_u64(), rows[0]["synthetic"].as_u64()), (Some(1), Some(1)));
+    assert_eq!(
+        (rows[0]["reported"].as_u64(), rows[0]["synthetic"].as_u64()),
+        (Some(1), Some(1))
+    );
     assert_eq!(rows[0]["success"], 1);
     let metrics = http
         .get(server.url("/metrics"))
@@ -147,7 +162,11 @@ async fn outcomes_survive_a_restart_and_an_approved_proposal_retrains() {
         .unwrap();
     let label = format!("cup/handover@{version}");
     assert_eq!(
-        sum_of(&metrics, "keygrasp_stored_outcomes", &[("model", &label), ("kind", "reported")]),
+        sum_of(
+            &metrics,
+            "keygrasp_stored_outcomes",
+            &[("model", &label), ("kind", "reported")]
+        ),
         1.0
     );
     // The calibration after the restart still holds the real outcome.
@@ -198,7 +217,11 @@ async fn outcomes_survive_a_restart_and_an_approved_proposal_retrains() {
         .send()
         .await
         .unwrap();
-    assert_eq!(again.status(), 409, "a decided proposal cannot be approved twice");
+    assert_eq!(
+        again.status(),
+        409,
+        "a decided proposal cannot be approved twice"
+    );
     let (_, fourth) = plan(&mut grpc).await;
     assert_eq!(fourth.model_version, version + 1);
     let exemplar_id = approved["exemplar_id"].as_str().unwrap();

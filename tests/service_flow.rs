@@ -105,6 +105,7 @@ async fn full_flow_upload_and_restart() {
             task_met: false,
             note: "test".into(),
             synthetic: true,
+            propose_exemplar: false,
         })
         .await
         .unwrap()

@@ -100,7 +100,11 @@ fn sequences_multiply_factors_and_name_the_conflicting_pair() {
     let both = TaskSequence::new(vec![handover, carry]).unwrap();
     let planned = plan_sequence(&mut f.session, &both, &request).unwrap();
     let grasps = &planned.plan.report.output.grasps;
-    assert!(!grasps.is_empty(), "{:?}", planned.plan.report.output.refusal);
+    assert!(
+        !grasps.is_empty(),
+        "{:?}",
+        planned.plan.report.output.refusal
+    );
     assert!(planned.conflict.is_none());
     assert_eq!(planned.factors.len(), grasps.len());
     for (g, factors) in grasps.iter().zip(&planned.factors) {
@@ -121,12 +125,21 @@ fn sequences_multiply_factors_and_name_the_conflicting_pair() {
     let contradictory = TaskSequence::new(vec![pour, handover]).unwrap();
     let planned = plan_sequence(&mut f.session, &contradictory, &request).unwrap();
     let output = &planned.plan.report.output;
-    assert!(output.grasps.is_empty(), "a grasp meeting only one task was returned");
+    assert!(
+        output.grasps.is_empty(),
+        "a grasp meeting only one task was returned"
+    );
     assert!(output.not_task_suitable.is_none());
     let conflict = planned.conflict.expect("a conflict");
-    assert_eq!((conflict.task_a.as_str(), conflict.task_b.as_str()), ("pour", "handover"));
+    assert_eq!(
+        (conflict.task_a.as_str(), conflict.task_b.as_str()),
+        ("pour", "handover")
+    );
     assert!(conflict.proven && conflict.best_joint_t < config().p3_floor);
-    assert!(conflict.best_t.iter().all(|t| *t >= config().p3_floor), "{conflict:?}");
+    assert!(
+        conflict.best_t.iter().all(|t| *t >= config().p3_floor),
+        "{conflict:?}"
+    );
     let refusal = output.refusal.as_ref().expect("a refusal");
     assert!(
         refusal.message.contains("\"pour\"") && refusal.message.contains("\"handover\""),
@@ -147,7 +160,10 @@ fn sequences_multiply_factors_and_name_the_conflicting_pair() {
         .unwrap();
     let one = TaskSequence::new(vec![single.clone()]).unwrap();
     let planned = plan_sequence(&mut f.session, &one, &request).unwrap();
-    assert_eq!(planned.plan.report.output.grasps, direct.report.output.grasps);
+    assert_eq!(
+        planned.plan.report.output.grasps,
+        direct.report.output.grasps
+    );
 
     // A repeated task is refused.
     assert!(TaskSequence::new(vec![single.clone(), single]).is_err());
@@ -158,7 +174,9 @@ async fn plan_grasp_takes_a_task_list_and_every_grasp_has_a_success_probability(
     let server = TestServer::start(test_config(shipped_models())).await;
     let mut client = server.client().await;
     let id = open(&mut client, "cup").await.unwrap();
-    stream(&mut client, &id, &wire_frames("cup", 1, 0)).await.unwrap();
+    stream(&mut client, &id, &wire_frames("cup", 1, 0))
+        .await
+        .unwrap();
     let plan = |task: &str, tasks: &[&str]| pb::PlanGraspRequest {
         session_id: id.clone(),
         task: task.into(),
@@ -194,13 +212,16 @@ async fn plan_grasp_takes_a_task_list_and_every_grasp_has_a_success_probability(
             let calibration = g.calibration.as_ref().expect("provenance");
             assert_eq!(calibration.method, "isotonic");
             assert!(calibration.sim_samples > 0, "{calibration:?}");
-            assert!(g.score.as_ref().unwrap().task_factors.is_empty());
+            assert!(g.task_factors.is_empty());
             (g.score.as_ref().unwrap().total, g.success_probability)
         })
         .collect();
     by_score.sort_by(|a, b| a.0.total_cmp(&b.0));
     for w in by_score.windows(2) {
-        assert!(w[1].1 >= w[0].1, "probability falls with the score: {by_score:?}");
+        assert!(
+            w[1].1 >= w[0].1,
+            "probability falls with the score: {by_score:?}"
+        );
     }
     assert!(by_score.iter().all(|(_, p)| (0.0..=1.0).contains(p)));
 
@@ -213,7 +234,12 @@ async fn plan_grasp_takes_a_task_list_and_every_grasp_has_a_success_probability(
         .plan_grasp(plan("", &["pour", "pour"]))
         .await
         .unwrap_err();
-    assert_eq!(repeated.code(), Code::InvalidArgument, "{}", repeated.message());
+    assert_eq!(
+        repeated.code(),
+        Code::InvalidArgument,
+        "{}",
+        repeated.message()
+    );
     let unknown = client
         .plan_grasp(plan("", &["pour", "juggle"]))
         .await

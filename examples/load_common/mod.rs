@@ -140,6 +140,7 @@ pub async fn one_session(
                 task_met: true,
                 note: "examples/load_common".into(),
                 synthetic: true,
+                propose_exemplar: false,
             })
             .await?;
     }

@@ -82,7 +82,9 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--server", default="localhost:50051")
     ap.add_argument("--capture", required=True, help="capture directory (capture.json)")
-    ap.add_argument("--task", required=True, help="e.g. handover, pour, tool_use")
+    ap.add_argument("--task", required=True,
+                    help="e.g. handover, pour, tool_use; a comma-separated list (tool_use,handover) "
+                         "plans one grasp for the task sequence")
     ap.add_argument("--baseline", action="store_true", help="P1+P2 only, uniform sampling")
     ap.add_argument("--max-grasps", type=int, default=5)
     ap.add_argument("--timeout", type=float, default=30.0, help="PlanGrasp deadline, seconds")
@@ -92,6 +94,9 @@ def main():
                          "without it no outcome is reported")
     ap.add_argument("--rank", type=int, default=1, help="rank of the executed grasp (with --report)")
     ap.add_argument("--note", default="examples/python/client.py", help="note sent with --report")
+    ap.add_argument("--propose", action="store_true",
+                    help="with --report held,task_met: propose the grasp's contacts as an exemplar "
+                         "(an admin approves it over REST, /v1/proposals)")
     args = ap.parse_args()
 
     with open(os.path.join(args.capture, "capture.json")) as fh:
@@ -113,19 +118,29 @@ def main():
         print(f"fused {summary.frames_accepted} frames: {summary.pixels_used} pixels, "
               f"{summary.block_count} blocks, {summary.memory_bytes / 1e6:.1f} MB")
         mode = pb.PLAN_MODE_BASELINE if args.baseline else pb.PLAN_MODE_TASK_MODEL
-        plan = stub.PlanGrasp(
-            pb.PlanGraspRequest(session_id=sid, task=args.task, mode=mode, max_grasps=args.max_grasps),
-            timeout=args.timeout,
-        )
+        tasks = [t for t in args.task.split(",") if t]
+        request = pb.PlanGraspRequest(session_id=sid, mode=mode, max_grasps=args.max_grasps)
+        if len(tasks) == 1:
+            request.task = tasks[0]
+        else:
+            request.tasks.extend(tasks)
+        plan = stub.PlanGrasp(request, timeout=args.timeout)
         print(f"plan {plan.plan_id}: model {plan.model_id or 'baseline'} v{plan.model_version}, "
               + ", ".join(f"{k} {v:.1f} ms" for k, v in sorted(plan.timings_ms.items())))
         print("keypoints: " + ", ".join(
             f"{k.name} ({k.position.x:+.3f}, {k.position.y:+.3f}, {k.position.z:+.3f})" for k in plan.keypoints))
-        print(f"{'rank':>4} {'total':>6} {'P1':>6} {'P2':>6} {'P3':>6} {'width mm':>8}  tcp position (m)")
+        print(f"{'rank':>4} {'total':>6} {'P1':>6} {'P2':>6} {'P3':>6} {'P(ok)':>6} {'width mm':>8}  tcp position (m)")
         for g in plan.grasps:
             t = g.world_from_tcp.translation
             print(f"{g.rank:>4} {g.score.total:6.3f} {g.score.p1:6.3f} {g.score.p2:6.3f} {g.score.p3:6.3f} "
-                  f"{g.width_m * 1000:8.1f}  ({t.x:+.3f}, {t.y:+.3f}, {t.z:+.3f})")
+                  f"{g.success_probability:6.3f} {g.width_m * 1000:8.1f}  ({t.x:+.3f}, {t.y:+.3f}, {t.z:+.3f})")
+            if g.task_factors:
+                print("     task factors: " + " · ".join(f"{f.task} {f.factor:.3f}" for f in g.task_factors))
+            c = g.calibration
+            print(f"     calibration {c.key} ({c.method}): {c.sim_samples} simulated, "
+                  f"{c.reported_samples} reported outcomes")
+        if plan.HasField("conflict"):
+            print(f"no grasp: {plan.conflict.message}")
         if args.report is None:
             print("no outcome reported (pass --report held,task_met or --report dropped after executing a grasp)")
         elif not plan.grasps:
@@ -135,9 +150,13 @@ def main():
             held, task_met = args.report
             out = stub.ReportOutcome(pb.ReportOutcomeRequest(
                 session_id=sid, plan_id=plan.plan_id, grasp_rank=args.rank,
-                held=held, task_met=task_met, note=args.note, synthetic=False))
+                held=held, task_met=task_met, note=args.note, synthetic=False,
+                propose_exemplar=args.propose))
             print(f"reported grasp {args.rank}: held={held} task_met={task_met} "
-                  f"({out.outcomes_recorded} in this session)")
+                  f"({out.outcomes_recorded} in this session, stored as {out.outcome_id})")
+            if out.proposal_id:
+                print(f"proposed as exemplar {out.proposal_id}: approve with "
+                      f"POST /v1/proposals/{out.proposal_id}/approve (admin token)")
     except grpc.RpcError as err:
         print(f"error: {err.code().name}: {err.details()}", file=sys.stderr)
         return 1

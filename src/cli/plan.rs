@@ -219,7 +219,10 @@ fn sequence_json(
     if let Some(object) = value.as_object_mut() {
         object.insert("tasks".into(), serde_json::json!(tasks));
         object.insert("task_factors".into(), serde_json::Value::Array(factors));
-        object.insert("conflict".into(), conflict.unwrap_or(serde_json::Value::Null));
+        object.insert(
+            "conflict".into(),
+            conflict.unwrap_or(serde_json::Value::Null),
+        );
     }
     Ok(value)
 }

@@ -76,7 +76,9 @@ pub fn report(trials: &[Trial]) -> CalibrationReport {
         ece: expected_calibration_error(&pooled, RELIABILITY_BINS),
         ece_per_model: per_model
             .iter()
-            .filter_map(|(k, v)| expected_calibration_error(v, RELIABILITY_BINS).map(|e| (k.clone(), e)))
+            .filter_map(|(k, v)| {
+                expected_calibration_error(v, RELIABILITY_BINS).map(|e| (k.clone(), e))
+            })
             .collect(),
         bins: reliability_bins(&pooled, RELIABILITY_BINS),
     }

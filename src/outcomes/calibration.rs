@@ -50,7 +50,16 @@ impl IsotonicFit {
         // Blocks of (sum of scores, sum of successes, weight).
         let mut blocks: Vec<(f64, f64, f64)> = Vec::new();
         for s in &sorted {
-            blocks.push((s.score, f64::from(u8::from(s.success)), 1.0));
+            let y = f64::from(u8::from(s.success));
+            // Equal scores are one observation point: pool them before ordering.
+            match blocks.last_mut() {
+                Some(last) if (last.0 / last.2 - s.score).abs() < 1e-12 => {
+                    last.0 += s.score;
+                    last.1 += y;
+                    last.2 += 1.0;
+                }
+                _ => blocks.push((s.score, y, 1.0)),
+            }
             while blocks.len() > 1 {
                 let n = blocks.len();
                 let (_, y1, w1) = blocks[n - 2];
@@ -262,12 +271,14 @@ impl Calibrator {
             .reported
             .get(&(key.to_string(), model_version))
             .map_or(&[][..], |v| v.as_slice());
-        let (used_key, prior): (String, Vec<CalibrationSample>) =
-            match self.prior.get(prior_key) {
-                Some(p) => (key.to_string(), p.clone()),
-                None if !reported.is_empty() => (key.to_string(), Vec::new()),
-                None => ("*".to_string(), self.prior.values().flatten().copied().collect()),
-            };
+        let (used_key, prior): (String, Vec<CalibrationSample>) = match self.prior.get(prior_key) {
+            Some(p) => (key.to_string(), p.clone()),
+            None if !reported.is_empty() => (key.to_string(), Vec::new()),
+            None => (
+                "*".to_string(),
+                self.prior.values().flatten().copied().collect(),
+            ),
+        };
         let mut samples = prior.clone();
         samples.extend_from_slice(reported);
         match IsotonicFit::fit(&samples) {
@@ -301,8 +312,8 @@ mod tests {
 
     #[test]
     fn isotonic_pools_violators_and_is_monotone() {
-        let fit = IsotonicFit::fit(&[s(0.1, false), s(0.2, true), s(0.3, false), s(0.9, true)])
-            .unwrap();
+        let fit =
+            IsotonicFit::fit(&[s(0.1, false), s(0.2, true), s(0.3, false), s(0.9, true)]).unwrap();
         // 0.2 (1) and 0.3 (0) violate and pool to 0.5 at score 0.25.
         assert!((fit.predict(0.25) - 0.5).abs() < 1e-12);
         assert_eq!(fit.predict(0.0), 0.0);
@@ -338,7 +349,10 @@ mod tests {
         assert_eq!(after.reported_samples, 8);
         assert!(after.probability > 0.8, "{after:?}");
         // Another version's reports do not count.
-        assert_eq!(c.estimate("cup/pour", "cup/pour", 2, 0.5).reported_samples, 0);
+        assert_eq!(
+            c.estimate("cup/pour", "cup/pour", 2, 0.5).reported_samples,
+            0
+        );
         // A key without a prior of its own takes every key's, and says so.
         assert_eq!(c.estimate("mug/pour", "mug/pour", 1, 0.5).key, "*");
     }

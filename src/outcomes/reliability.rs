@@ -137,7 +137,10 @@ mod tests {
 
     #[test]
     fn bins_count_and_average() {
-        let bins = reliability_bins(&[(0.05, false), (0.15, true), (0.12, false), (1.0, true)], 10);
+        let bins = reliability_bins(
+            &[(0.05, false), (0.15, true), (0.12, false), (1.0, true)],
+            10,
+        );
         assert_eq!(bins[0].count, 1);
         assert_eq!(bins[1].count, 2);
         assert!((bins[1].success_rate - 0.5).abs() < 1e-12);

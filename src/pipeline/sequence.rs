@@ -87,7 +87,8 @@ pub fn plan_sequence(
     };
     let mut plan = session.plan(&request)?;
     let points = &plan.perception.extraction.surface.points;
-    let contacts = |g: &crate::grasp::Grasp| -> Vec<_> { g.contacts.iter().map(|c| c.point).collect() };
+    let contacts =
+        |g: &crate::grasp::Grasp| -> Vec<_> { g.contacts.iter().map(|c| c.point).collect() };
     let factors = plan
         .report
         .output

@@ -10,7 +10,6 @@ use super::api::{
     check_len, echo, ClosedSession, OpenSession, OutcomeReport, OutcomeStored, SessionLimits,
     MAX_ID_LEN, MAX_NAME_LEN, MAX_NOTE_LEN,
 };
-use crate::outcomes::{OutcomeKey, OutcomeRecord};
 use super::config::{ArtefactPolicy, ServiceConfig};
 use super::errors::ServiceError;
 use super::metrics;
@@ -18,6 +17,7 @@ use super::models::Models;
 use super::session::{Outcome, Session};
 use super::sessions::{lock, SessionTable};
 use crate::fusion::FusionConfig;
+use crate::outcomes::{OutcomeKey, OutcomeRecord};
 use crate::pipeline::{MemoryBudget, MemoryPool, ObjectSession};
 use metrics_exporter_prometheus::PrometheusHandle;
 use std::collections::{BTreeMap, VecDeque};

@@ -313,9 +313,7 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
             .enumerate()
             .map(|(i, g)| {
                 let mut grasp = grasp_to_pb(i + 1, g);
-                if let Some(score) = grasp.score.as_mut() {
-                    score.task_factors = factors_to_pb(planned.task_factors.get(i));
-                }
+                grasp.task_factors = factors_to_pb(planned.task_factors.get(i));
                 if let Some(s) = planned.success.get(i) {
                     grasp.success_probability = s.probability;
                     grasp.calibration = Some(pb::CalibrationProvenance {
@@ -361,12 +359,8 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
         }),
         ..refusal_fields(&report.output)
     };
-    if let Some(score) = response
-        .not_task_suitable
-        .as_mut()
-        .and_then(|g| g.score.as_mut())
-    {
-        score.task_factors = factors_to_pb(Some(&planned.not_task_suitable_factors));
+    if let Some(grasp) = response.not_task_suitable.as_mut() {
+        grasp.task_factors = factors_to_pb(Some(&planned.not_task_suitable_factors));
     }
     response
 }
@@ -521,11 +515,11 @@ pub fn grasp_to_pb(rank: usize, grasp: &crate::grasp::Grasp) -> pb::Grasp {
             p2: grasp.score.p2,
             p3: grasp.score.p3,
             p4: grasp.score.p4,
-            task_factors: Vec::new(),
         }),
         joints_rad: grasp.joints.to_vec(),
         success_probability: 0.0,
         calibration: None,
+        task_factors: Vec::new(),
     }
 }
 

@@ -17,7 +17,7 @@ pub fn document() -> Value {
         "info": {
             "title": "keygrasp REST API",
             "version": env!("CARGO_PKG_VERSION"),
-            "description": "Task models and exemplars of the keygrasp grasp planner. Sessions, frames and plans are on gRPC (keygrasp.v1.GraspPlanner)."
+            "description": "Task models, exemplars, exemplar proposals, stored outcomes and calibration of the keygrasp grasp planner. Sessions, frames, plans (task sequences, success probabilities) and outcome reports are on gRPC (keygrasp.v1.GraspPlanner)."
         },
         "components": {
             "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer" } },
@@ -41,6 +41,34 @@ pub fn document() -> Value {
                         "keypoints": { "type": "object", "additionalProperties": { "$ref": "#/components/schemas/Point" } },
                         "grasp_points": { "type": "array", "items": { "$ref": "#/components/schemas/Point" } },
                         "surface_points": { "type": ["array", "null"], "items": { "$ref": "#/components/schemas/Point" } }
+                    }
+                },
+                "Proposal": {
+                    "type": "object",
+                    "description": "A real outcome's grasp (held, task met) proposed as an exemplar; nothing changes a model before an admin approves it.",
+                    "properties": {
+                        "id": { "type": "string" }, "outcome_id": { "type": "string" },
+                        "status": { "type": "string", "enum": ["pending", "approved", "rejected"] },
+                        "class": { "type": "string" }, "task": { "type": "string" },
+                        "score": { "type": "number", "description": "eq. 2 total when planned" },
+                        "grasp_points": { "type": "array", "items": { "$ref": "#/components/schemas/Point" } },
+                        "keypoints": { "type": "object", "additionalProperties": { "$ref": "#/components/schemas/Point" } },
+                        "proposed_unix_s": { "type": "number" },
+                        "decided_unix_s": { "type": ["number", "null"] },
+                        "exemplar_id": { "type": ["string", "null"], "description": "the stored exemplar, once approved" },
+                        "model_version": { "type": ["integer", "null"], "description": "the retrained model's version, once approved" }
+                    }
+                },
+                "OutcomeCounts": {
+                    "type": "object",
+                    "properties": {
+                        "class": { "type": "string" },
+                        "task": { "type": "string", "description": "a task, or a sequence's tasks joined by '>'" },
+                        "model_id": { "type": "string" }, "model_version": { "type": "integer" },
+                        "reported": { "type": "integer", "description": "real outcomes" },
+                        "held": { "type": "integer" }, "task_met": { "type": "integer" },
+                        "success": { "type": "integer", "description": "held and task met" },
+                        "synthetic": { "type": "integer", "description": "made up by tools: counted, never learned from" }
                     }
                 },
                 "ModelInfo": {
@@ -86,7 +114,39 @@ pub fn document() -> Value {
                     "security": admin,
                     "parameters": [ { "name": "id", "in": "path", "required": true, "schema": { "type": "string" } } ],
                     "responses": { "200": { "description": "deleted" }, "401": error_response("no bearer token"), "403": error_response("wrong token"), "404": error_response("unknown id") } }
-            }
+            },
+            "/v1/proposals": { "get": {
+                "summary": "Exemplar proposals from reported successes (ReportOutcome with propose_exemplar)",
+                "security": admin,
+                "responses": {
+                    "200": { "description": "proposals", "content": { "application/json": { "schema": { "type": "object", "properties": { "proposals": { "type": "array", "items": { "$ref": "#/components/schemas/Proposal" } } } } } } },
+                    "401": error_response("no bearer token"), "403": error_response("wrong token, or admin disabled") } } },
+            "/v1/proposals/{id}/approve": { "post": {
+                "summary": "Approve a pending proposal: its exemplar is stored and the model retrained, as an upload is",
+                "security": admin,
+                "parameters": [ { "name": "id", "in": "path", "required": true, "schema": { "type": "string" } } ],
+                "responses": {
+                    "200": { "description": "approved; exemplar_id and model_version are set", "content": { "application/json": { "schema": { "$ref": "#/components/schemas/Proposal" } } } },
+                    "401": error_response("no bearer token"), "403": error_response("wrong token"),
+                    "404": error_response("unknown proposal"), "409": error_response("already approved or rejected") } } },
+            "/v1/proposals/{id}/reject": { "post": {
+                "summary": "Reject a pending proposal (kept for the record, never used)",
+                "security": admin,
+                "parameters": [ { "name": "id", "in": "path", "required": true, "schema": { "type": "string" } } ],
+                "responses": {
+                    "200": { "description": "rejected", "content": { "application/json": { "schema": { "$ref": "#/components/schemas/Proposal" } } } },
+                    "401": error_response("no bearer token"), "403": error_response("wrong token"),
+                    "404": error_response("unknown proposal"), "409": error_response("already approved or rejected") } } },
+            "/v1/outcomes": { "get": {
+                "summary": "Durable outcome counts per (class, task, model version), kept across restarts",
+                "responses": { "200": { "description": "counts", "content": { "application/json": { "schema": { "type": "object", "properties": { "outcomes": { "type": "array", "items": { "$ref": "#/components/schemas/OutcomeCounts" } } } } } } } } } },
+            "/v1/calibration/{class}/{task}/reliability.png": { "get": {
+                "summary": "Reliability diagram of the model's success calibration (held-out half of its simulated and reported samples, 10 bins)",
+                "parameters": [
+                    { "name": "class", "in": "path", "required": true, "schema": { "type": "string" } },
+                    { "name": "task", "in": "path", "required": true, "schema": { "type": "string" } }
+                ],
+                "responses": { "200": { "description": "PNG", "content": { "image/png": {} } }, "404": error_response("unknown model, or too few samples") } } }
         }
     })
 }

@@ -85,7 +85,11 @@ impl App {
         let prior_key = calibration_key(class, tasks.first().map_or("", |t| t.as_str()));
         Ok(scores
             .iter()
-            .map(|&s| learning.calibrator.estimate(&key, &prior_key, model_version, s))
+            .map(|&s| {
+                learning
+                    .calibrator
+                    .estimate(&key, &prior_key, model_version, s)
+            })
             .collect())
     }
 
@@ -108,7 +112,10 @@ impl App {
             ));
         }
         let mut learning = self.learning()?;
-        learning.store.append(record.clone()).map_err(outcome_error)?;
+        learning
+            .store
+            .append(record.clone())
+            .map_err(outcome_error)?;
         if !record.synthetic {
             learning.calibrator.report(
                 &calibration_key(&record.key.class, &record.key.task),

@@ -153,7 +153,8 @@ impl App {
             ));
             planned.plan
         };
-        let mut planned = self.record(&mut session, req, plan.report.clone(), &plan, &class.name)?;
+        let mut planned =
+            self.record(&mut session, req, plan.report.clone(), &plan, &class.name)?;
         if let Some((factors, apart, conflict)) = sequence_parts {
             planned.task_factors = factors;
             planned.not_task_suitable_factors = apart;
