@@ -193,7 +193,7 @@ async fn client_flow(
             );
         }
         for g in &plan.grasps {
-            let s = g.score.clone().unwrap_or_default();
+            let s = g.score.unwrap_or_default();
             let t = g
                 .world_from_tcp
                 .as_ref()

@@ -100,7 +100,7 @@ impl App {
         record: OutcomeRecord,
         propose: bool,
     ) -> Result<(String, Option<String>), ServiceError> {
-        if propose && !(record.success() && !record.synthetic) {
+        if propose && (record.synthetic || !record.success()) {
             return Err(ServiceError::InvalidArgument(
                 "propose_exemplar needs a real outcome (synthetic false) with held and task_met"
                     .into(),
