@@ -132,7 +132,7 @@ impl App {
                 err.to_string()
             });
         if let Ok(l) = &learning {
-            metrics::register_stored_outcomes(&lock(l));
+            metrics::register_stored_outcomes(&lock(l).store);
         }
         let load_error = match (&learning, load_error) {
             (Err(why), None) => Some(format!("outcome store: {why}")),

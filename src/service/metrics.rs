@@ -268,10 +268,10 @@ pub fn register_models(models: &[(String, u64)]) {
 }
 
 /// Sets the stored-outcome gauges of every key the durable store holds.
-pub fn register_stored_outcomes(learning: &crate::service::app::Learning) {
-    for (key, counts) in learning.store.counts() {
+pub fn register_stored_outcomes(store: &crate::outcomes::OutcomeStore) {
+    for (key, counts) in store.counts() {
         stored_outcomes(key, counts);
-        if let Some(ece) = learning.store.calibration_error(key) {
+        if let Some(ece) = store.calibration_error(key) {
             calibration_error(key, ece);
         }
     }
