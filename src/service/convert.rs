@@ -322,20 +322,35 @@ pub fn plan_request_from_pb(req: &pb::PlanGraspRequest) -> Result<PlanGrasps, Se
         max_grasps: (req.max_grasps > 0).then_some(req.max_grasps),
         seed: req.seed,
         weights: req.weights.as_ref().map(|w| [w.w1, w.w2, w.w3]),
+        tasks: req.tasks.clone(),
     })
 }
 
 /// [`PlannedGrasps`] → `PlanGraspResponse`.
 pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
     let report = &planned.report;
-    pb::PlanGraspResponse {
+    let mut response = pb::PlanGraspResponse {
         plan_id: planned.plan_id.clone(),
         grasps: report
             .output
             .grasps
             .iter()
             .enumerate()
-            .map(|(i, g)| grasp_to_pb(i + 1, g))
+            .map(|(i, g)| {
+                let mut grasp = grasp_to_pb(i + 1, g);
+                grasp.task_factors = factors_to_pb(planned.task_factors.get(i));
+                if let Some(s) = planned.success.get(i) {
+                    grasp.success_probability = s.probability;
+                    grasp.calibration = Some(pb::CalibrationProvenance {
+                        key: s.key.clone(),
+                        method: s.method.to_string(),
+                        sim_samples: s.sim_samples,
+                        reported_samples: s.reported_samples,
+                        model_version: s.model_version,
+                    });
+                }
+                grasp
+            })
             .collect(),
         keypoints: report
             .keypoints
@@ -359,8 +374,31 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
             .iter()
             .map(|(reason, n)| (reason.key().to_string(), *n as u64))
             .collect(),
+        tasks: planned.tasks.clone(),
+        conflict: planned.conflict.as_ref().map(|c| pb::TaskConflict {
+            task_a: c.task_a.clone(),
+            task_b: c.task_b.clone(),
+            best_joint_t: c.best_joint_t,
+            proven: c.proven,
+            message: c.message(crate::grasp::PlannerConfig::default().p3_floor),
+        }),
         ..refusal_fields(&report.output)
+    };
+    if let Some(grasp) = response.not_task_suitable.as_mut() {
+        grasp.task_factors = factors_to_pb(Some(&planned.not_task_suitable_factors));
     }
+    response
+}
+
+fn factors_to_pb(factors: Option<&Vec<crate::task_model::TaskFactor>>) -> Vec<pb::TaskFactor> {
+    factors
+        .into_iter()
+        .flatten()
+        .map(|f| pb::TaskFactor {
+            task: f.task.clone(),
+            factor: f.factor,
+        })
+        .collect()
 }
 
 /// `ReportOutcomeRequest` → [`OutcomeReport`].
@@ -373,6 +411,7 @@ pub fn outcome_from_pb(req: &pb::ReportOutcomeRequest) -> OutcomeReport {
         task_met: req.task_met,
         note: req.note.clone(),
         synthetic: req.synthetic,
+        propose_exemplar: req.propose_exemplar,
     }
 }
 
@@ -503,6 +542,9 @@ pub fn grasp_to_pb(rank: usize, grasp: &crate::grasp::Grasp) -> pb::Grasp {
             p4: grasp.score.p4,
         }),
         joints_rad: grasp.joints.to_vec(),
+        success_probability: 0.0,
+        calibration: None,
+        task_factors: Vec::new(),
     }
 }
 
