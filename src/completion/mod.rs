@@ -277,7 +277,8 @@ pub fn complete(
         });
     }
     if let Some(plane) = support {
-        let (added, note) = support::close_base(&mut assembler, observed, &revolved_vertices, plane);
+        let (added, note) =
+            support::close_base(&mut assembler, observed, &revolved_vertices, plane);
         applied.push(AppliedPrior {
             kind: "support_plane",
             link: String::new(),
