@@ -4,7 +4,9 @@
 //! camera saw; the planner then closes on the handle for pouring and on the body for a
 //! handover. Reads depth and colour from `../shared/data` and skips where it is absent.
 
-use keygrasp::camera::{ColorImage, DepthImage, Frame, Intrinsics, Keypoint2d, Mask};
+mod rgbd_common;
+
+use keygrasp::camera::{Frame, Keypoint2d, Mask};
 use keygrasp::completion::RevolutionAxis;
 use keygrasp::fusion::{ExtractConfig, FusionConfig};
 use keygrasp::geometry::{Isometry3, Plane, Point3, PointOrigin, Vector3};
@@ -38,14 +40,6 @@ struct Fixture {
     mask_min_height_m: f64,
     mask_max_height_m: f64,
     keypoints_2d: Vec<Keypoint2d>,
-}
-
-#[derive(serde::Deserialize)]
-struct Camera {
-    width: u32,
-    height: u32,
-    #[serde(rename = "K")]
-    k: [[f64; 3]; 3],
 }
 
 fn inside(polygon: &[[f64; 2]], x: f64, y: f64) -> bool {
@@ -95,30 +89,14 @@ fn fit_plane(points: &[Point3]) -> (Point3, Vector3) {
 /// table plane fitted by hand (a point on it and its unit normal toward the camera, camera
 /// frame), or `None` where the shared data is absent.
 fn pcl_mug_raw() -> Option<(Frame, Fixture, (Point3, Vector3))> {
-    let dir = PathBuf::from(DATA);
-    if !dir.join("depth.png").exists() {
-        eprintln!("skipping: {} not found", dir.display());
-        return None;
-    }
+    let mut frame = rgbd_common::frame(&PathBuf::from(DATA), &[], true)?;
     let fixture: Fixture =
         serde_json::from_str(&std::fs::read_to_string(FIXTURE).unwrap()).unwrap();
-    let camera: Camera =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
-    let intrinsics = Intrinsics {
-        width: camera.width,
-        height: camera.height,
-        fx: camera.k[0][0],
-        fy: camera.k[1][1],
-        cx: camera.k[0][2],
-        cy: camera.k[1][2],
-    };
-    let raw = image::open(dir.join("depth.png")).unwrap().to_luma16();
-    let depth = DepthImage::from_u16(camera.width, camera.height, raw.as_raw(), 0.001).unwrap();
-    let rgb = image::open(dir.join("color.png")).unwrap().to_rgb8();
-    let color = ColorImage::new(camera.width, camera.height, rgb.into_raw()).unwrap();
+    frame.keypoints_2d = fixture.keypoints_2d.clone();
+    let (intrinsics, depth) = (&frame.intrinsics, &frame.depth);
     let mut table_points = Vec::new();
-    for y in 0..camera.height {
-        for x in 0..camera.width {
+    for y in 0..intrinsics.height {
+        for x in 0..intrinsics.width {
             let (fx, fy) = (x as f64, y as f64);
             if inside(&fixture.table_region_px, fx, fy) && !inside(&fixture.mug_polygon_px, fx, fy)
             {
@@ -134,14 +112,6 @@ fn pcl_mug_raw() -> Option<(Frame, Fixture, (Point3, Vector3))> {
     if normal.dot(&on_table.coords) > 0.0 {
         normal = -normal; // toward the camera, which sits at the camera frame's origin
     }
-    let frame = Frame {
-        intrinsics,
-        depth,
-        mask: None,
-        color: Some(color),
-        world_from_camera: Isometry3::identity(),
-        keypoints_2d: fixture.keypoints_2d.clone(),
-    };
     Some((frame, fixture, (on_table, normal)))
 }
 

@@ -5,11 +5,26 @@
 //! same way. The tables of median and p90 print with
 //! `cargo test --test fusion_normals -- --nocapture`.
 
-use keygrasp::fusion::metrics::normal_errors;
+use keygrasp::capture::Capture;
+use keygrasp::fusion::metrics::{normal_errors, NormalErrors};
 use keygrasp::fusion::{reconstruct, ExtractConfig, FusionConfig};
 use keygrasp::sim::{render_scene, RenderConfig, SceneSpec, CLASSES};
 
 const MEDIAN_LIMIT_DEG: f64 = 8.0;
+
+/// The capture fused at the defaults, its normal errors against its ground truth, and how
+/// many surface points were extracted.
+fn fused_normal_errors(capture: &Capture) -> (NormalErrors, usize) {
+    let extraction = reconstruct(
+        &capture.frames,
+        &FusionConfig::default(),
+        &ExtractConfig::default(),
+    )
+    .unwrap();
+    let truth = capture.ground_truth.as_ref().unwrap();
+    let errors = normal_errors(&extraction.surface, &truth.mesh, &capture.frames);
+    (errors, extraction.surface.len())
+}
 
 #[test]
 fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_every_class() {
@@ -26,15 +41,7 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_every_clas
             scale: 1.0,
         };
         let scene = render_scene(&spec, &RenderConfig::default()).unwrap();
-        let capture = &scene.capture;
-        let extraction = reconstruct(
-            &capture.frames,
-            &FusionConfig::default(),
-            &ExtractConfig::default(),
-        )
-        .unwrap();
-        let truth = capture.ground_truth.as_ref().unwrap();
-        let errors = normal_errors(&extraction.surface, &truth.mesh, &capture.frames);
+        let (errors, points) = fused_normal_errors(&scene.capture);
         let (median, p90) = (errors.median_deg(), errors.quantile_deg(0.9));
         println!(
             "| {class} | {instance} | {} | {median:.1} | {p90:.1} |",
@@ -43,10 +50,10 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_every_clas
         // Most of the cloud is observed surface: a metric that skipped nearly everything
         // would pass vacuously.
         assert!(
-            errors.observed_deg.len() * 2 > extraction.surface.len(),
+            errors.observed_deg.len() * 2 > points,
             "{class}: only {} of {} points scored",
             errors.observed_deg.len(),
-            extraction.surface.len()
+            points
         );
         if median.is_nan() || median > MEDIAN_LIMIT_DEG {
             failures.push(format!("{class} {instance}: median {median:.1}°"));
@@ -91,15 +98,7 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_the_ycb_sc
             scale: 1.0,
         };
         let scene = render_object_scene(&object.object, &spec, &RenderConfig::default()).unwrap();
-        let capture = &scene.capture;
-        let extraction = reconstruct(
-            &capture.frames,
-            &FusionConfig::default(),
-            &ExtractConfig::default(),
-        )
-        .unwrap();
-        let truth = capture.ground_truth.as_ref().unwrap();
-        let errors = normal_errors(&extraction.surface, &truth.mesh, &capture.frames);
+        let (errors, points) = fused_normal_errors(&scene.capture);
         let smoothed = errors.smoothed_median_deg();
         println!(
             "| {} | {} | {:.1} | {smoothed:.1} | {:.1} |",
@@ -109,11 +108,11 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_the_ycb_sc
             errors.quantile_deg(0.9)
         );
         assert!(
-            errors.observed_deg.len() * 2 > extraction.surface.len(),
+            errors.observed_deg.len() * 2 > points,
             "{}: only {} of {} points scored",
             entry.id,
             errors.observed_deg.len(),
-            extraction.surface.len()
+            points
         );
         // The mug misses the limit (README, known problems): its 3–4 mm wall is seen from
         // outside and, through the opening, from inside, and the fit's 6 mm ball takes in both

@@ -3,59 +3,18 @@
 //! ours. 2-D points placed by hand on one object (looking at `color.png` with a 40-pixel
 //! grid) select it and leave the others out. Skips where the shared data is absent.
 
-use keygrasp::camera::{DepthImage, Frame, Intrinsics, Keypoint2d};
-use keygrasp::geometry::Isometry3;
+mod rgbd_common;
+
+use keygrasp::camera::Frame;
 use keygrasp::segment::{segment_frame, SegmentConfig, SegmentError};
-use std::path::PathBuf;
-
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/rgbd/pcl_milk_cartoon_clorox"
-);
-
-#[derive(serde::Deserialize)]
-struct Camera {
-    width: u32,
-    height: u32,
-    #[serde(rename = "K")]
-    k: [[f64; 3]; 3],
-}
 
 /// The scene as one mask-less frame in the camera's own frame, or `None` without the data.
 fn scene(keypoints: &[(&str, f64, f64)]) -> Option<Frame> {
-    let dir = PathBuf::from(DATA);
-    if !dir.join("depth.png").exists() {
-        eprintln!("skipping: {} not found", dir.display());
-        return None;
-    }
-    let camera: Camera =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
-    let intrinsics = Intrinsics {
-        width: camera.width,
-        height: camera.height,
-        fx: camera.k[0][0],
-        fy: camera.k[1][1],
-        cx: camera.k[0][2],
-        cy: camera.k[1][2],
-    };
-    let raw = image::open(dir.join("depth.png")).unwrap().to_luma16();
-    let depth = DepthImage::from_u16(camera.width, camera.height, raw.as_raw(), 0.001).unwrap();
-    Some(Frame {
-        intrinsics,
-        depth,
-        mask: None,
-        color: None,
-        world_from_camera: Isometry3::identity(),
-        keypoints_2d: keypoints
-            .iter()
-            .map(|&(name, u, v)| Keypoint2d {
-                name: name.into(),
-                u,
-                v,
-                confidence: 1.0,
-            })
-            .collect(),
-    })
+    rgbd_common::frame(
+        &rgbd_common::capture_dir("pcl_milk_cartoon_clorox"),
+        keypoints,
+        false,
+    )
 }
 
 /// The boxes (columns, rows) that hold each object in `color.png`, placed by hand.

@@ -30,7 +30,8 @@ fn message(session_id: &str, frame: &pb::Frame) -> pb::StreamFramesRequest {
 }
 
 /// 160×120 pixels of flat depth seen with fx = 5: a field of view of almost 180°, so the
-/// truncation band of the pixels crosses tens of thousands of blocks.
+/// truncation band of the pixels crosses tens of thousands of blocks. Every pixel is masked
+/// as object, so the frame is fused as it is rather than segmented first.
 fn wide_angle_frame() -> pb::Frame {
     let (width, height) = (160u32, 120u32);
     let depth: Vec<u8> = (0..width * height)
@@ -52,6 +53,9 @@ fn wide_angle_frame() -> pb::Frame {
         depth: Some(pb::DepthImage {
             encoding: Some(pb::depth_image::Encoding::F32LeM(depth)),
             depth_scale: 0.0,
+        }),
+        mask: Some(pb::Mask {
+            object: vec![1; (width * height) as usize],
         }),
         world_from_camera: Some(keygrasp::service::convert::pose_to_pb(
             &keygrasp::geometry::Isometry3::identity(),

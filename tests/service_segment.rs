@@ -3,61 +3,20 @@
 //! pixels it has and why; keypoints on two objects are refused with INVALID_ARGUMENT.
 //! Uses PCL's milk-carton-and-bottles scene from `../shared/data/rgbd` and skips without it.
 
+mod rgbd_common;
 mod service_common;
 
-use keygrasp::camera::{DepthImage, Frame, Intrinsics, Keypoint2d};
-use keygrasp::geometry::Isometry3;
 use keygrasp::service::proto::v1 as pb;
 use service_common::{open, stream, test_config, TestServer};
-use std::path::PathBuf;
 use tonic::Code;
-
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/rgbd/pcl_milk_cartoon_clorox"
-);
-
-#[derive(serde::Deserialize)]
-struct Camera {
-    width: u32,
-    height: u32,
-    #[serde(rename = "K")]
-    k: [[f64; 3]; 3],
-}
 
 /// The scene as a wire frame without a mask, the camera at the world origin.
 fn wire_frame(keypoints: &[(&str, f64, f64)]) -> Option<pb::Frame> {
-    let dir = PathBuf::from(DATA);
-    if !dir.join("depth.png").exists() {
-        eprintln!("skipping: {} not found", dir.display());
-        return None;
-    }
-    let camera: Camera =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("camera.json")).unwrap()).unwrap();
-    let raw = image::open(dir.join("depth.png")).unwrap().to_luma16();
-    let frame = Frame {
-        intrinsics: Intrinsics {
-            width: camera.width,
-            height: camera.height,
-            fx: camera.k[0][0],
-            fy: camera.k[1][1],
-            cx: camera.k[0][2],
-            cy: camera.k[1][2],
-        },
-        depth: DepthImage::from_u16(camera.width, camera.height, raw.as_raw(), 0.001).unwrap(),
-        mask: None,
-        color: None,
-        world_from_camera: Isometry3::identity(),
-        keypoints_2d: keypoints
-            .iter()
-            .map(|&(name, u, v)| Keypoint2d {
-                name: name.into(),
-                u,
-                v,
-                confidence: 1.0,
-            })
-            .collect(),
-    };
+    let frame = rgbd_common::frame(
+        &rgbd_common::capture_dir("pcl_milk_cartoon_clorox"),
+        keypoints,
+        false,
+    )?;
     Some(keygrasp::service::convert::frame_to_pb(
         &frame,
         &Default::default(),
