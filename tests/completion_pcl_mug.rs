@@ -19,13 +19,9 @@ use keygrasp::segment::{segment_frame, table_world_from_camera, SegmentConfig, S
 use keygrasp::store::ModelStore;
 use keygrasp::task_model::ModelRegistry;
 use nalgebra::{Matrix3, Rotation3, SymmetricEigen, Translation3, UnitQuaternion};
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
-const DATA: &str = concat!(
-    env!("CARGO_MANIFEST_DIR"),
-    "/../shared/data/rgbd/pcl_table_scene_mug"
-);
 const FIXTURE: &str = concat!(
     env!("CARGO_MANIFEST_DIR"),
     "/tests/fixtures/pcl_mug/fixture.json"
@@ -89,7 +85,8 @@ fn fit_plane(points: &[Point3]) -> (Point3, Vector3) {
 /// table plane fitted by hand (a point on it and its unit normal toward the camera, camera
 /// frame), or `None` where the shared data is absent.
 fn pcl_mug_raw() -> Option<(Frame, Fixture, (Point3, Vector3))> {
-    let mut frame = rgbd_common::frame(&PathBuf::from(DATA), &[], true)?;
+    let mut frame =
+        rgbd_common::frame(&rgbd_common::capture_dir("pcl_table_scene_mug"), &[], true)?;
     let fixture: Fixture =
         serde_json::from_str(&std::fs::read_to_string(FIXTURE).unwrap()).unwrap();
     frame.keypoints_2d = fixture.keypoints_2d.clone();
