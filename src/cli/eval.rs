@@ -60,8 +60,8 @@ pub struct Args {
     /// Hold time of the engine's trial, seconds (the paper's is 10).
     #[arg(long, default_value_t = 10.0, requires = "physics")]
     physics_hold_s: f64,
-    /// Solver substeps of each engine step.
-    #[arg(long, default_value_t = 16, requires = "physics")]
+    /// Solver substeps of each engine step (1–64; fewer let held objects creep in torsion).
+    #[arg(long, default_value_t = 64, requires = "physics")]
     physics_substeps: usize,
     /// Friction model of the engine: `coulomb` (one cone per contact point) or `simplified`
     /// (rapier's per-manifold friction with a twist constraint).

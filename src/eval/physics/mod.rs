@@ -83,7 +83,11 @@ pub struct PhysicsConfig {
     pub table_friction: f64,
     /// Step length, seconds.
     pub timestep_s: f64,
-    /// Solver substeps per step.
+    /// Solver substeps per step. Rapier's friction lets a held object creep about the closing
+    /// axis by an amount that shrinks with the substeps: over Table I the engine's "turned
+    /// in the hand" verdicts on grasps the quasi-static judge holds fell from 90 at 16
+    /// substeps to 30 at 48 and 25 at 64 (the limit), which is the numerical error, not the
+    /// grasp.
     pub solver_iterations: usize,
     /// Rapier's simplified friction (one friction constraint per manifold plus a twist
     /// constraint about its normal) instead of one Coulomb cone per contact point.
@@ -117,7 +121,7 @@ impl Default for PhysicsConfig {
             friction_coefficient: None,
             table_friction: 0.5,
             timestep_s: 1.0 / 240.0,
-            solver_iterations: 16,
+            solver_iterations: 64,
             simplified_friction: true,
             contact_frequency_hz: 150.0,
             finger_mass_kg: 0.1,
