@@ -1,5 +1,5 @@
 //! The service's own request and response types: what [`App`](super::App) takes and returns.
-//! They are transport-free; `convert.rs` maps protobuf onto them and `http.rs` maps JSON, so
+//! They are transport-free; `convert` maps protobuf onto them and `http.rs` maps JSON, so
 //! the core calls behind `App` see neither.
 //!
 //! Strings a client sends come back in error messages and logs only through [`echo`], which

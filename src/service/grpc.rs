@@ -1,5 +1,5 @@
 //! The gRPC door: `keygrasp.v1.GraspPlanner`. Each method converts the request
-//! (`convert.rs`), calls one [`App`] method and converts back; errors become statuses in
+//! (`convert`), calls one [`App`] method and converts back; errors become statuses in
 //! `errors.rs`, and every call is counted and timed under its RPC name.
 
 use super::api::{echo, ClientId};
