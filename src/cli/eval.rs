@@ -60,9 +60,13 @@ pub struct Args {
     /// Hold time of the engine's trial, seconds (the paper's is 10).
     #[arg(long, default_value_t = 10.0, requires = "physics")]
     physics_hold_s: f64,
-    /// Solver substeps of each engine step (1–64; fewer let held objects creep in torsion).
+    /// Solver substeps of each engine step (1–128; fewer let held objects creep in torsion).
     #[arg(long, default_value_t = 64, requires = "physics")]
     physics_substeps: usize,
+    /// Gauss–Seidel passes inside each substep (1–8; fewer let held objects creep in
+    /// torsion).
+    #[arg(long, default_value_t = 4, requires = "physics")]
+    physics_pgs: usize,
     /// Friction model of the engine: `coulomb` (one cone per contact point) or `simplified`
     /// (rapier's per-manifold friction with a twist constraint).
     #[arg(long, default_value = "simplified", value_parser = ["coulomb", "simplified"], requires = "physics")]
@@ -103,6 +107,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         bench.physics = Some(keygrasp::eval::physics::PhysicsConfig {
             hold_s: args.physics_hold_s,
             solver_iterations: args.physics_substeps,
+            pgs_iterations: args.physics_pgs,
             simplified_friction: args.physics_friction == "simplified",
             ..Default::default()
         });

@@ -89,6 +89,10 @@ pub struct PhysicsConfig {
     /// substeps to 30 at 48 and 25 at 64 (the limit), which is the numerical error, not the
     /// grasp.
     pub solver_iterations: usize,
+    /// Projected Gauss–Seidel passes inside each substep (rapier's
+    /// `num_internal_pgs_iterations`): more passes converge the friction impulses of one
+    /// substep further, so a held object creeps less.
+    pub pgs_iterations: usize,
     /// Rapier's simplified friction (one friction constraint per manifold plus a twist
     /// constraint about its normal) instead of one Coulomb cone per contact point.
     pub simplified_friction: bool,
@@ -122,6 +126,7 @@ impl Default for PhysicsConfig {
             table_friction: 0.5,
             timestep_s: 1.0 / 240.0,
             solver_iterations: 64,
+            pgs_iterations: 4,
             simplified_friction: true,
             contact_frequency_hz: 150.0,
             finger_mass_kg: 0.1,
@@ -145,7 +150,8 @@ impl PhysicsConfig {
             && non_neg(self.table_friction)
             && pos(self.timestep_s)
             && self.timestep_s <= 0.02
-            && (1..=64).contains(&self.solver_iterations)
+            && (1..=128).contains(&self.solver_iterations)
+            && (1..=8).contains(&self.pgs_iterations)
             && pos(self.contact_frequency_hz)
             && pos(self.finger_mass_kg)
             && pos(self.closing_speed_m_s)
@@ -161,7 +167,7 @@ impl PhysicsConfig {
             Ok(())
         } else {
             Err(PhysicsError::InvalidConfig(format!(
-                "every duration, length and coefficient must be finite and positive (step ≤ 20 ms, 1–64 substeps, lift + hold ≤ 120 s): {self:?}"
+                "every duration, length and coefficient must be finite and positive (step ≤ 20 ms, 1–128 substeps, 1–8 passes each, lift + hold ≤ 120 s): {self:?}"
             )))
         }
     }

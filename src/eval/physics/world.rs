@@ -262,6 +262,7 @@ pub(super) fn simulate(
     let params = IntegrationParameters {
         dt: config.timestep_s,
         num_solver_iterations: config.solver_iterations,
+        num_internal_pgs_iterations: config.pgs_iterations,
         length_unit: LENGTH_UNIT,
         friction_model: if config.simplified_friction {
             FrictionModel::Simplified
