@@ -17,8 +17,9 @@ pub struct PlannerConfig {
     /// `(1 − w4)(w1·P1 + w2·P2 + w3·P3) + w4·P4`, so the paper's three weights keep their
     /// ratios. Ignored by the paper's baseline unless `baseline_with_p4`.
     pub p4_weight: f64,
-    /// Total acceleration P4's load must be held against, in g (1.5: gravity and a brisk
-    /// lift, as the evaluation's judge).
+    /// Total acceleration P4's load must be held against, in g: gravity and the peak of
+    /// the lift (1.06: 10 cm in 1 s on a minimum-jerk profile, the lift the evaluation
+    /// simulates). A faster lift, or a margin for the mass estimate, raises it.
     pub p4_load_factor_g: f64,
     /// The paper's baseline plus P4 (weight `p4_weight`, and grasps whose pads cannot hold
     /// the weight dropped): the evaluation's "baseline + P4" column.
@@ -73,7 +74,7 @@ impl Default for PlannerConfig {
             rotations_deg: vec![0.0, 20.0, -20.0],
             weights: DEFAULT_WEIGHTS,
             p4_weight: DEFAULT_P4_WEIGHT,
-            p4_load_factor_g: 1.5,
+            p4_load_factor_g: 1.06,
             baseline_with_p4: false,
             p3_floor: 0.2,
             friction_cone_rad: None,

@@ -15,11 +15,18 @@
 //!   carved away (`PlanningScene::carve_free_space`). Filling every unseen underside to the
 //!   table gave a spatula lying on its tilted blade twice the volume estimated now (213
 //!   against 109 cm³), and P4 refused every grasp on it. Departure: the paper has no mass.
+//! - **Shells.** A part the class file calls a shell (`shell_thickness_m`: a cup's wall, a
+//!   dustpan's sheet, a spoon's bowl) is weighed by its recovered surface instead
+//!   ([`shell_samples`]): each triangle stands for the wall behind it, as thick as the class
+//!   says, or half the gap to the wall's other side where both were seen. Columns through a
+//!   deep cup miss the floor and the lower walls no camera saw into (a tall cup weighed half
+//!   its mass); a surface times a thickness does not depend on seeing the inside.
 //! - **Density.** Each interval takes a density from a caller-supplied function of its
 //!   midpoint: the class's per-part densities via the nearest skeleton link
 //!   (`keypoints::ClassDef::density_at`), or a uniform [`UNIFORM_DENSITY_KG_M3`] when no
 //!   class densities are given (the estimate says which).
-//! - **Load.** The weight times a lift margin (1.5 g by default, the evaluation's figure)
+//! - **Load.** The weight times the lift's load factor (1.06 g by default: gravity and the
+//!   peak of a 10 cm lift in 1 s on a minimum-jerk profile)
 //!   acts at the centre of mass. Its torque about the contacts' midpoint splits into the
 //!   component along the contact line, which only the pads' torsional friction resists
 //!   ((2/3)·μ·r per newton each, r = the equivalent-disc radius of the patch the pad presses
@@ -182,6 +189,64 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
                     });
                 }
             }
+        }
+    }
+    samples
+}
+
+/// A shell's two seen sides closer than this many wall thicknesses are one wall seen from
+/// both sides; farther apart, a side is a wall of the class's thickness seen from one.
+const TWO_SIDED_REACH: f64 = 2.0;
+
+/// How far behind a triangle the inward ray starts, metres (off its own plane).
+const SHELL_RAY_START_M: f64 = 1e-4;
+
+/// The solid of the shell parts: each triangle of the observed and the completed mesh
+/// whose part is a shell (`thickness_at` its centroid gives its wall thickness t) stands
+/// for the wall behind it. Where a ray inward meets the wall's other side within
+/// [`TWO_SIDED_REACH`]·t, both sides were seen and each weighs half the wall between them;
+/// otherwise it weighs t (a cup seen from outside only, a plate lying on the table).
+///
+/// A shell's columns overcount what a camera cannot see inside (a bowl seen from above is
+/// filled to the table) and undercount what it cannot see into (the bottom of a deep cup),
+/// while its surface is what the fusion and the completion recover best.
+pub fn shell_samples(
+    mesh: &ClosingMesh,
+    thickness_at: impl Fn(&Point3) -> Option<f64>,
+) -> Vec<VolumeSample> {
+    let surfaces: Vec<&parry3d_f64::shape::TriMesh> =
+        std::iter::once(&mesh.observed).chain(mesh.completed.iter()).collect();
+    let mut samples = Vec::new();
+    for part in &surfaces {
+        for i in 0..part.indices().len() {
+            let tri = part.triangle(i as u32);
+            let Some(normal) = tri.normal().map(|n| n.into_inner()) else {
+                continue;
+            };
+            let centroid = tri.center();
+            let Some(wall_m) = thickness_at(&centroid) else {
+                continue;
+            };
+            let area_m2 = tri.area();
+            let inward = -normal;
+            let ray = Ray::new(centroid + inward * SHELL_RAY_START_M, inward);
+            let reach_m = TWO_SIDED_REACH * wall_m;
+            let other_side_m = surfaces
+                .iter()
+                .filter_map(|m| {
+                    CompositeShapeRef(*m)
+                        .cast_local_ray_and_get_normal(&ray, reach_m, false)
+                        .map(|(_, h)| h.time_of_impact + SHELL_RAY_START_M)
+                })
+                .min_by(f64::total_cmp);
+            let (depth_m, share) = match other_side_m {
+                Some(d) => (d, 0.5),
+                None => (wall_m, 1.0),
+            };
+            samples.push(VolumeSample {
+                point: centroid + inward * (depth_m / 2.0),
+                volume_m3: area_m2 * depth_m * share,
+            });
         }
     }
     samples
@@ -501,6 +566,33 @@ mod tests {
         let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
         let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
         assert!((m.volume_m3 - 2.7e-5).abs() < 2.0e-6, "{}", m.volume_m3);
+    }
+
+    #[test]
+    fn a_shell_weighs_its_wall_not_its_inside() {
+        // A closed 30 mm cube seen from outside only, as a 2 mm shell: its 54 cm² of
+        // surface times 2 mm, not its 27 cm³.
+        let cube = box_on_table([0.03, 0.03, 0.03], [0.0, 0.0]);
+        let samples = shell_samples(&closing(&cube), |_| Some(0.002));
+        let volume_m3: f64 = samples.iter().map(|s| s.volume_m3).sum();
+        assert!((volume_m3 - 54e-4 * 0.002).abs() < 1e-8, "{} cm³", volume_m3 * 1e6);
+        // Every piece lies inside the wall, 1 mm behind its face.
+        assert!(samples.iter().all(|s| (s.point.z - 0.001).abs() < 1e-9
+            || (s.point.z - 0.029).abs() < 1e-9
+            || (s.point.x.abs() - 0.014).abs() < 1e-9
+            || (s.point.y.abs() - 0.014).abs() < 1e-9));
+        // A 3 mm plate seen from both faces, declared 4 mm thick: the 3 mm between the faces
+        // once (5.4 cm³), and its rim strips at 4 mm (0.216 cm³ more), not 2 × 4 mm.
+        let plate = box_on_table([0.06, 0.03, 0.003], [0.0, 0.0]);
+        let samples = shell_samples(&closing(&plate), |_| Some(0.004));
+        let volume_m3: f64 = samples.iter().map(|s| s.volume_m3).sum();
+        assert!(
+            (volume_m3 - (5.4e-6 + 0.18 * 0.003 * 0.004)).abs() < 1e-8,
+            "{} cm³",
+            volume_m3 * 1e6
+        );
+        // A solid part has no shell.
+        assert!(shell_samples(&closing(&plate), |_| None).is_empty());
     }
 
     #[test]

@@ -10,7 +10,8 @@
 //! close against what is known, not against the table walls of `support`.
 
 use super::mass::{
-    volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
+    shell_samples, volume_samples, DensitySource, MassEstimate, VolumeSample,
+    UNIFORM_DENSITY_KG_M3,
 };
 use super::support::ClosingMesh;
 use super::unknown::{UnknownProbe, UnknownSpace};
@@ -137,8 +138,10 @@ impl PlanningScene {
     }
 
     /// Re-estimates the mass with `class`'s part densities placed by `keypoints` (each
-    /// piece takes the part of its nearest link). A class without densities keeps the
-    /// uniform estimate; returns whether the class's densities were used.
+    /// piece takes the part of its nearest link). The parts the class calls shells weigh
+    /// their recovered surface times their wall thickness (`mass::shell_samples`) in place
+    /// of their columns. A class without densities keeps the uniform estimate; returns
+    /// whether the class's densities were used.
     pub fn set_class_densities(
         &mut self,
         class: &crate::keypoints::ClassDef,
@@ -147,11 +150,21 @@ impl PlanningScene {
         if class.densities.is_none() {
             return false;
         }
-        self.set_densities(|p| {
-            class
-                .density_at(keypoints, p)
-                .unwrap_or(UNIFORM_DENSITY_KG_M3)
-        });
+        let density =
+            |p: &Point3| class.density_at(keypoints, p).unwrap_or(UNIFORM_DENSITY_KG_M3);
+        let shells = shell_samples(&self.mesh, |p| class.shell_thickness_at(keypoints, p));
+        if shells.is_empty() {
+            self.set_densities(density);
+            return true;
+        }
+        let samples: Vec<VolumeSample> = self
+            .volume
+            .iter()
+            .filter(|s| class.shell_thickness_at(keypoints, &s.point).is_none())
+            .copied()
+            .chain(shells)
+            .collect();
+        self.mass = MassEstimate::from_samples(&samples, density, DensitySource::ClassParts);
         true
     }
 

@@ -10,6 +10,9 @@ use crate::geometry::Point3;
 use serde::{Deserialize, Serialize};
 use std::collections::BTreeMap;
 
+/// Thickest wall a shell part may declare, metres: beyond it the part is a solid.
+const MAX_SHELL_THICKNESS_M: f64 = 0.02;
+
 /// Per-part material densities and the part each link's points belong to.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -18,6 +21,11 @@ pub struct PartDensities {
     pub part_kg_m3: BTreeMap<String, f64>,
     /// The part of each link, in the order of the class's links.
     pub link_parts: Vec<String>,
+    /// Wall thickness of the parts that are shells (a cup's wall, a dustpan's sheet, a
+    /// spoon's bowl), metres. A shell weighs its surface times this thickness, not the
+    /// volume its surface encloses; parts not named are solid.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub shell_thickness_m: BTreeMap<String, f64>,
 }
 
 impl ClassDef {
@@ -49,7 +57,28 @@ impl ClassDef {
         if let Some(part) = d.link_parts.iter().find(|p| !d.part_kg_m3.contains_key(*p)) {
             return Err(bad(format!("link part {part:?} has no density")));
         }
+        for (part, m) in &d.shell_thickness_m {
+            if !(m.is_finite() && *m > 0.0 && *m <= MAX_SHELL_THICKNESS_M) {
+                return Err(bad(format!(
+                    "part {part:?} has shell thickness {m} m (want (0, {MAX_SHELL_THICKNESS_M}])"
+                )));
+            }
+            if !d.part_kg_m3.contains_key(part) {
+                return Err(bad(format!("shell part {part:?} has no density")));
+            }
+        }
         Ok(())
+    }
+
+    /// Wall thickness at `point` when the part of its nearest link is a shell, metres;
+    /// `None` for a solid part, or when no link's keypoints are known.
+    pub fn shell_thickness_at(&self, keypoints: &Keypoints3d, point: &Point3) -> Option<f64> {
+        let d = self.densities.as_ref()?;
+        if d.shell_thickness_m.is_empty() {
+            return None;
+        }
+        let (link, _) = nearest_link(self, keypoints, point)?;
+        d.shell_thickness_m.get(d.link_parts.get(link)?).copied()
     }
 
     /// Density at `point`, kg/m³: the part of the nearest link whose keypoints are known,
@@ -90,6 +119,11 @@ mod tests {
         let at = |x, y| class.density_at(&keypoints, &Point3::new(x, y, 0.01));
         assert_eq!(at(-0.1, 0.0), Some(700.0));
         assert_eq!(at(0.1, 0.04), Some(7850.0));
+        // Both parts are solid.
+        assert_eq!(
+            class.shell_thickness_at(&keypoints, &Point3::new(0.1, 0.04, 0.01)),
+            None
+        );
         // No keypoints: the mean of the parts.
         assert_eq!(
             class.density_at(&Keypoints3d::new(), &Point3::origin()),
@@ -115,6 +149,14 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("density -1"));
+        let mut class = hammer();
+        let d = class.densities.as_mut().unwrap();
+        d.shell_thickness_m.insert("head".into(), 0.05);
+        assert!(class
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("shell thickness 0.05"));
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
         d.link_parts[0] = "claw".into();
