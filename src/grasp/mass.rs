@@ -214,8 +214,9 @@ pub fn shell_samples(
     mesh: &ClosingMesh,
     thickness_at: impl Fn(&Point3) -> Option<f64>,
 ) -> Vec<VolumeSample> {
-    let surfaces: Vec<&parry3d_f64::shape::TriMesh> =
-        std::iter::once(&mesh.observed).chain(mesh.completed.iter()).collect();
+    let surfaces: Vec<&parry3d_f64::shape::TriMesh> = std::iter::once(&mesh.observed)
+        .chain(mesh.completed.iter())
+        .collect();
     let mut samples = Vec::new();
     for part in &surfaces {
         for i in 0..part.indices().len() {
@@ -575,7 +576,11 @@ mod tests {
         let cube = box_on_table([0.03, 0.03, 0.03], [0.0, 0.0]);
         let samples = shell_samples(&closing(&cube), |_| Some(0.002));
         let volume_m3: f64 = samples.iter().map(|s| s.volume_m3).sum();
-        assert!((volume_m3 - 54e-4 * 0.002).abs() < 1e-8, "{} cm³", volume_m3 * 1e6);
+        assert!(
+            (volume_m3 - 54e-4 * 0.002).abs() < 1e-8,
+            "{} cm³",
+            volume_m3 * 1e6
+        );
         // Every piece lies inside the wall, 1 mm behind its face.
         assert!(samples.iter().all(|s| (s.point.z - 0.001).abs() < 1e-9
             || (s.point.z - 0.029).abs() < 1e-9

@@ -10,8 +10,7 @@
 //! close against what is known, not against the table walls of `support`.
 
 use super::mass::{
-    shell_samples, volume_samples, DensitySource, MassEstimate, VolumeSample,
-    UNIFORM_DENSITY_KG_M3,
+    shell_samples, volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
 };
 use super::support::ClosingMesh;
 use super::unknown::{UnknownProbe, UnknownSpace};
@@ -150,8 +149,11 @@ impl PlanningScene {
         if class.densities.is_none() {
             return false;
         }
-        let density =
-            |p: &Point3| class.density_at(keypoints, p).unwrap_or(UNIFORM_DENSITY_KG_M3);
+        let density = |p: &Point3| {
+            class
+                .density_at(keypoints, p)
+                .unwrap_or(UNIFORM_DENSITY_KG_M3)
+        };
         let shells = shell_samples(&self.mesh, |p| class.shell_thickness_at(keypoints, p));
         if shells.is_empty() {
             self.set_densities(density);
