@@ -79,6 +79,26 @@ pub struct VolumeSample {
     pub point: Point3,
     /// Volume, m³.
     pub volume_m3: f64,
+    /// Height of the piece along the column, metres.
+    pub height_m: f64,
+    /// How far the piece's top lies below the surface through which its column entered the
+    /// shape, metres: a part made as a shell of thickness t (a spoon's bowl, a spatula's
+    /// blade) is solid only where this is below t ([`shell_fraction`]).
+    pub depth_below_top_m: f64,
+}
+
+/// The share of `sample` inside a shell `shell_m` thick under the surface its column entered
+/// through (1 when the piece lies wholly within it, 0 when wholly below).
+///
+/// Fusion and completion give a thin part at least a voxel of thickness, and close a lying
+/// bowl's or blade's unseen underside, so the solid under a spoon's bowl is several times
+/// its real metal. A class whose parts are thin shells says how thick they are, and only
+/// that depth under the seen top counts.
+pub fn shell_fraction(sample: &VolumeSample, shell_m: f64) -> f64 {
+    if sample.height_m <= 0.0 {
+        return 0.0;
+    }
+    ((shell_m - sample.depth_below_top_m) / sample.height_m).clamp(0.0, 1.0)
 }
 
 /// The completed shape as solid column pieces.
@@ -179,6 +199,8 @@ pub fn volume_samples(mesh: &ClosingMesh, table: &Plane) -> Vec<VolumeSample> {
                     samples.push(VolumeSample {
                         point: foot + up * (low_m + (k as f64 + 0.5) * piece_m),
                         volume_m3: cell_m * cell_m * piece_m,
+                        height_m: piece_m,
+                        depth_below_top_m: high_m - (low_m + (k as f64 + 1.0) * piece_m),
                     });
                 }
             }
@@ -279,9 +301,19 @@ impl MassEstimate {
         density_kg_m3: impl Fn(&Point3) -> f64,
         source: DensitySource,
     ) -> Option<MassEstimate> {
+        Self::from_sample_densities(samples, |s| density_kg_m3(&s.point), source)
+    }
+
+    /// As [`MassEstimate::from_samples`], with a density that may depend on the whole
+    /// sample (its depth under the surface, for parts made as shells: [`shell_fraction`]).
+    pub fn from_sample_densities(
+        samples: &[VolumeSample],
+        density_kg_m3: impl Fn(&VolumeSample) -> f64,
+        source: DensitySource,
+    ) -> Option<MassEstimate> {
         let (mut mass_kg, mut moment, mut volume_m3) = (0.0, Vector3::zeros(), 0.0);
         for s in samples {
-            let m = density_kg_m3(&s.point).max(0.0) * s.volume_m3;
+            let m = density_kg_m3(s).max(0.0) * s.volume_m3;
             mass_kg += m;
             moment += s.point.coords * m;
             volume_m3 += s.volume_m3;
@@ -501,6 +533,40 @@ mod tests {
         let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
         let m = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
         assert!((m.volume_m3 - 2.7e-5).abs() < 2.0e-6, "{}", m.volume_m3);
+    }
+
+    #[test]
+    fn a_shell_counts_only_its_thickness_under_the_top() {
+        // A 60 × 40 × 10 mm block seen as a spoon's filled bowl: as a 1.5 mm shell it is
+        // 3.6 cm³, not 24 cm³, and its centre of mass moves up under the top face.
+        let mesh = box_on_table([0.06, 0.04, 0.01], [0.0, 0.0]);
+        let samples = volume_samples(&closing(&mesh), &Plane::table_z0());
+        let solid =
+            MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        let shell = MassEstimate::from_sample_densities(
+            &samples,
+            |s| 1000.0 * shell_fraction(s, 0.0015),
+            DensitySource::ClassParts,
+        )
+        .unwrap();
+        assert!((solid.mass_kg - 0.024).abs() < 0.0015, "{}", solid.mass_kg);
+        assert!((shell.mass_kg - 0.0036).abs() < 0.0003, "{}", shell.mass_kg);
+        assert!(
+            (shell.centre_of_mass.z - 0.00925).abs() < 3e-4,
+            "{}",
+            shell.centre_of_mass
+        );
+        // A part thinner than its shell is solid through.
+        let thin = box_on_table([0.06, 0.04, 0.001], [0.0, 0.0]);
+        let samples = volume_samples(&closing(&thin), &Plane::table_z0());
+        let a = MassEstimate::from_samples(&samples, |_| 1000.0, DensitySource::Uniform).unwrap();
+        let b = MassEstimate::from_sample_densities(
+            &samples,
+            |s| 1000.0 * shell_fraction(s, 0.0015),
+            DensitySource::ClassParts,
+        )
+        .unwrap();
+        assert!((a.mass_kg - b.mass_kg).abs() < 1e-9);
     }
 
     #[test]

@@ -94,8 +94,8 @@ pub use gripper::{BoxSpec, Gripper, PadSpec};
 pub use hand::HandGeometry;
 pub use json::{ContactJson, GraspJson, MassJson, PlanOutputJson, RefusalJson, ScoreJson};
 pub use mass::{
-    contact_patch_radius_m, hold_utilisation, p4_hold, volume_samples, DensitySource, MassEstimate,
-    PadGrip, VolumeSample, UNIFORM_DENSITY_KG_M3,
+    contact_patch_radius_m, hold_utilisation, p4_hold, shell_fraction, volume_samples,
+    DensitySource, MassEstimate, PadGrip, VolumeSample, UNIFORM_DENSITY_KG_M3,
 };
 pub use planner::{plan, plan_in_scene, ArmReach};
 pub use sampling::sample_without_replacement;

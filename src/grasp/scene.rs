@@ -10,7 +10,8 @@
 //! close against what is known, not against the table walls of `support`.
 
 use super::mass::{
-    volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
+    shell_fraction, volume_samples, DensitySource, MassEstimate, VolumeSample,
+    UNIFORM_DENSITY_KG_M3,
 };
 use super::support::ClosingMesh;
 use super::unknown::{UnknownProbe, UnknownSpace};
@@ -137,7 +138,8 @@ impl PlanningScene {
     }
 
     /// Re-estimates the mass with `class`'s part densities placed by `keypoints` (each
-    /// piece takes the part of its nearest link). A class without densities keeps the
+    /// piece takes the part of its nearest link; a part the class makes as a shell counts
+    /// only its `shell_m` under the surface seen from above). A class without densities keeps the
     /// uniform estimate; returns whether the class's densities were used.
     pub fn set_class_densities(
         &mut self,
@@ -147,11 +149,20 @@ impl PlanningScene {
         if class.densities.is_none() {
             return false;
         }
-        self.set_densities(|p| {
-            class
-                .density_at(keypoints, p)
-                .unwrap_or(UNIFORM_DENSITY_KG_M3)
-        });
+        // A part made as a shell counts only its thickness under the seen top.
+        self.mass = MassEstimate::from_sample_densities(
+            &self.volume,
+            |s| {
+                let kg_m3 = class
+                    .density_at(keypoints, &s.point)
+                    .unwrap_or(UNIFORM_DENSITY_KG_M3);
+                match class.shell_at(keypoints, &s.point) {
+                    Some(shell_m) => kg_m3 * shell_fraction(s, shell_m),
+                    None => kg_m3,
+                }
+            },
+            DensitySource::ClassParts,
+        );
         true
     }
 

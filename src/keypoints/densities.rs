@@ -18,6 +18,10 @@ pub struct PartDensities {
     pub part_kg_m3: BTreeMap<String, f64>,
     /// The part of each link, in the order of the class's links.
     pub link_parts: Vec<String>,
+    /// Parts made as shells (a spoon's bowl, a spatula's blade): how deep under the surface
+    /// seen from above their material reaches, metres. A part not named here is solid.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub shell_m: BTreeMap<String, f64>,
 }
 
 impl ClassDef {
@@ -49,7 +53,28 @@ impl ClassDef {
         if let Some(part) = d.link_parts.iter().find(|p| !d.part_kg_m3.contains_key(*p)) {
             return Err(bad(format!("link part {part:?} has no density")));
         }
+        for (part, shell_m) in &d.shell_m {
+            if !(shell_m.is_finite() && *shell_m > 0.0) {
+                return Err(bad(format!("part {part:?} has shell thickness {shell_m} m")));
+            }
+            if !d.part_kg_m3.contains_key(part) {
+                return Err(bad(format!("shell part {part:?} has no density")));
+            }
+        }
         Ok(())
+    }
+
+    /// Shell thickness at `point`, metres, when the part of the nearest link is made as a
+    /// shell (`shell_m`); `None` for a solid part, unplaced keypoints or no densities.
+    pub fn shell_at(&self, keypoints: &Keypoints3d, point: &Point3) -> Option<f64> {
+        let d = self.densities.as_ref()?;
+        if d.shell_m.is_empty() {
+            return None;
+        }
+        nearest_link(self, keypoints, point)
+            .and_then(|(link, _)| d.link_parts.get(link))
+            .and_then(|part| d.shell_m.get(part))
+            .copied()
     }
 
     /// Density at `point`, kg/m³: the part of the nearest link whose keypoints are known,
@@ -115,6 +140,14 @@ mod tests {
             .unwrap_err()
             .to_string()
             .contains("density -1"));
+        let mut class = hammer();
+        let d = class.densities.as_mut().unwrap();
+        d.shell_m.insert("head".into(), 0.0);
+        assert!(class
+            .validate()
+            .unwrap_err()
+            .to_string()
+            .contains("shell thickness 0"));
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
         d.link_parts[0] = "claw".into();
