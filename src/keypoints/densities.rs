@@ -55,7 +55,9 @@ impl ClassDef {
         }
         for (part, shell_m) in &d.shell_m {
             if !(shell_m.is_finite() && *shell_m > 0.0) {
-                return Err(bad(format!("part {part:?} has shell thickness {shell_m} m")));
+                return Err(bad(format!(
+                    "part {part:?} has shell thickness {shell_m} m"
+                )));
             }
             if !d.part_kg_m3.contains_key(part) {
                 return Err(bad(format!("shell part {part:?} has no density")));
