@@ -125,6 +125,28 @@ mod tests {
     }
 
     #[test]
+    fn the_spoon_is_a_steel_shell_thinner_in_the_bowl_than_in_the_handle() {
+        let class: ClassDef =
+            serde_json::from_str(include_str!("../../models/classes/spoon.json")).unwrap();
+        class.validate().unwrap();
+        let keypoints: Keypoints3d = [
+            ("handle_start", Point3::new(0.0, 0.0, 0.005)),
+            ("handle_end", Point3::new(0.12, 0.0, 0.008)),
+            ("bowl", Point3::new(0.18, 0.0, 0.01)),
+        ]
+        .into_iter()
+        .map(|(n, p)| (n.to_string(), p))
+        .collect();
+        let handle = Point3::new(0.05, 0.0, 0.006);
+        let bowl = Point3::new(0.16, 0.01, 0.01);
+        assert_eq!(class.shell_at(&keypoints, &handle), Some(0.0025));
+        assert_eq!(class.shell_at(&keypoints, &bowl), Some(0.0015));
+        assert_eq!(class.density_at(&keypoints, &bowl), Some(7850.0));
+        // A class without shells is solid everywhere.
+        assert_eq!(hammer().shell_at(&keypoints, &bowl), None);
+    }
+
+    #[test]
     fn inconsistent_densities_are_rejected_with_reasons() {
         let mut class = hammer();
         let d = class.densities.as_mut().unwrap();
