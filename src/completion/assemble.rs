@@ -6,6 +6,7 @@ use super::{CompletionConfig, FreeSpace};
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::variation::surface_variation;
 use crate::geometry::{Plane, Point3, PointOrigin, Surface, TriMesh, Vector3};
+use nalgebra::Rotation3;
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 use rustc_hash::FxHashMap;
@@ -315,6 +316,34 @@ impl<'a> Assembler<'a> {
         keep.len()
     }
 
+    /// [`Assembler::offer`] of `body` rotated by `rotation` about `centre` (every corner
+    /// `centre + rotation * (p - centre)`), with the same result, for less: `centroids` are
+    /// the body triangles' own centroids, and a triangle whose rotated centroid the bitmap
+    /// proves covered is dropped before its corners are rotated. That drops only what
+    /// `offer` drops: a set bit puts a point within √15⁄4 of the covered radius of its
+    /// cell, and the rotated centroid differs from the centroid of the rotated corners by
+    /// rounding, many orders of magnitude less than the remaining 3 % of the radius, so the
+    /// exact test would find that point too.
+    pub fn offer_rotated(
+        &mut self,
+        body: &[[Point3; 3]],
+        centroids: &[Point3],
+        centre: &Point3,
+        rotation: &Rotation3<f64>,
+    ) -> usize {
+        let batch: Vec<[Point3; 3]> = body
+            .iter()
+            .zip(centroids)
+            .filter(|(_, c)| {
+                !self
+                    .occupancy
+                    .surely_covered(&(centre + rotation * (*c - centre)))
+            })
+            .map(|(tri, _)| tri.map(|p| centre + rotation * (p - centre)))
+            .collect();
+        self.offer(&batch)
+    }
+
     /// Number of completed vertices so far.
     pub fn vertex_count(&self) -> usize {
         self.vertices.len()
@@ -478,6 +507,72 @@ mod tests {
         }
         assert!(covered > 10_000, "{covered}");
         assert!(by_bit * 2 > covered, "{by_bit} of {covered} by the bitmap");
+    }
+
+    #[test]
+    fn offering_rotated_copies_keeps_exactly_what_offering_them_rotated_keeps() {
+        use crate::geometry::UnitVector3;
+        use rand::Rng;
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        // A cylinder wall of small triangles (a cup's observed side) with noisy corners.
+        let mut observed = TriMesh::default();
+        let corner = |t: f64, z: f64, rng: &mut ChaCha8Rng| {
+            let r = 0.04 + rng.random_range(-0.0005..0.0005);
+            Point3::new(r * t.cos(), r * t.sin(), z)
+        };
+        for i in 0..60 {
+            for j in 0..25 {
+                let (t0, t1) = (i as f64 * 0.05, (i + 1) as f64 * 0.05);
+                let (z0, z1) = (j as f64 * 0.004, (j + 1) as f64 * 0.004);
+                let base = observed.vertices.len() as u32;
+                observed.vertices.extend([
+                    corner(t0, z0, &mut rng),
+                    corner(t1, z0, &mut rng),
+                    corner(t1, z1, &mut rng),
+                    corner(t0, z1, &mut rng),
+                ]);
+                observed.triangles.push([base, base + 1, base + 2]);
+                observed.triangles.push([base, base + 2, base + 3]);
+            }
+        }
+        let config = CompletionConfig::default();
+        let table = Plane::table_z0();
+        let mut plain = Assembler::new(&observed, Some(&table), None, &config);
+        let mut fast = Assembler::new(&observed, Some(&table), None, &config);
+        let body: Vec<[Point3; 3]> = observed
+            .triangles
+            .iter()
+            .map(|t| t.map(|v| observed.vertices[v as usize]))
+            .collect();
+        let centroids: Vec<Point3> = body
+            .iter()
+            .map(|t| Point3::from((t[0].coords + t[1].coords + t[2].coords) / 3.0))
+            .collect();
+        let centre = Point3::new(0.0005, -0.0003, 0.0);
+        let axis = UnitVector3::new_normalize(Vector3::new(0.01, 0.0, 1.0));
+        let mut added = 0;
+        for k in [1, 17, 2, 16, 3, 15, 9] {
+            let rotation =
+                Rotation3::from_axis_angle(&axis, std::f64::consts::TAU * k as f64 / 18.0);
+            let batch: Vec<[Point3; 3]> = body
+                .iter()
+                .map(|tri| tri.map(|p| centre + rotation * (p - centre)))
+                .collect();
+            let a = plain.offer(&batch);
+            let b = fast.offer_rotated(&body, &centroids, &centre, &rotation);
+            assert_eq!(a, b, "step {k}");
+            added += a;
+        }
+        assert!(
+            added > 100,
+            "{added} triangles added: the test must add some"
+        );
+        let (plain, fast) = (plain.into_mesh(), fast.into_mesh());
+        assert_eq!(plain.triangles, fast.triangles);
+        assert_eq!(plain.vertices.len(), fast.vertices.len());
+        for (p, q) in plain.vertices.iter().zip(&fast.vertices) {
+            assert_eq!(p.coords.map(f64::to_bits), q.coords.map(f64::to_bits));
+        }
     }
 
     #[test]

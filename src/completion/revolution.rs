@@ -300,6 +300,10 @@ fn revolve_inner(
         .filter(|t| t.iter().all(|&v| on_body[v as usize]))
         .map(|t| t.map(|v| observed.vertices[v as usize]))
         .collect();
+    let centroids: Vec<Point3> = body
+        .iter()
+        .map(|t| Point3::from((t[0].coords + t[1].coords + t[2].coords) / 3.0))
+        .collect();
     let axis = UnitVector3::new_unchecked(d);
     let steps = config.revolution_steps;
     let mut order = Vec::with_capacity(steps);
@@ -313,11 +317,7 @@ fn revolve_inner(
     for k in order {
         let angle = std::f64::consts::TAU * k as f64 / steps as f64;
         let rotation = Rotation3::from_axis_angle(&axis, angle);
-        let batch: Vec<[Point3; 3]> = body
-            .iter()
-            .map(|tri| tri.map(|p| centre + rotation * (p - centre)))
-            .collect();
-        added += assembler.offer(&batch);
+        added += assembler.offer_rotated(&body, &centroids, &centre, &rotation);
     }
     notes.push(format!(
         "{} of {} observed triangles on the body revolved in {steps} steps",

@@ -93,22 +93,47 @@ impl PointIndex {
 
     /// Every point within `radius_m` (inclusive), closest first, as `(index, distance_m)`.
     pub fn within(&self, p: &Point3, radius_m: f64) -> Vec<(usize, f64)> {
+        let mut hits: Vec<(usize, f64)> = Vec::new();
+        self.visit_within(p, radius_m, |i, d2| hits.push((i, d2.sqrt())));
+        // Sorted once here, not also inside the tree: (distance, index) is a total order
+        // over distinct indices, so the order does not depend on the tree's layout nor on
+        // the sort's stability.
+        hits.sort_unstable_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+        hits
+    }
+
+    /// True when some point within `radius_m` (inclusive) of `p` satisfies `accept`, which
+    /// is given the point's index: [`PointIndex::within`] without building or sorting the
+    /// list, for callers that only ask whether there is one.
+    pub fn any_within(
+        &self,
+        p: &Point3,
+        radius_m: f64,
+        mut accept: impl FnMut(usize) -> bool,
+    ) -> bool {
+        let mut found = false;
+        self.visit_within(p, radius_m, |i, _| {
+            if !found && accept(i) {
+                found = true;
+            }
+        });
+        found
+    }
+
+    /// Calls `visit(index, squared distance)` for every point within `radius_m`
+    /// (inclusive), in the tree's order; nothing for an empty index, a non-finite query or
+    /// a radius that is negative or not finite.
+    fn visit_within(&self, p: &Point3, radius_m: f64, mut visit: impl FnMut(usize, f64)) {
         let Some(tree) = self.tree.as_ref() else {
-            return Vec::new();
+            return;
         };
         if !(finite(p) && radius_m.is_finite() && radius_m >= 0.0) {
-            return Vec::new();
+            return;
         }
-        let mut hits: Vec<(usize, f64)> = tree
-            .query(&[p.x, p.y, p.z])
+        tree.query(&[p.x, p.y, p.z])
             .within::<SquaredEuclidean<f64>>(radius_m * radius_m)
-            .execute()
-            .into_iter()
-            .map(|hit| (self.original[hit.item as usize], hit.distance.sqrt()))
-            .collect();
-        // Ties broken by index so the order does not depend on the tree's layout.
-        hits.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
-        hits
+            .unsorted()
+            .visit(|hit| visit(self.original[hit.item as usize], hit.distance));
     }
 }
 
@@ -165,6 +190,46 @@ mod tests {
             let expected = truth.iter().filter(|(_, d)| *d <= radius).count();
             assert_eq!(within.len(), expected);
             assert!(within.windows(2).all(|w| w[0].1 <= w[1].1));
+            let mut want: Vec<usize> = truth
+                .iter()
+                .filter(|(_, d)| *d <= radius)
+                .map(|&(i, _)| i)
+                .collect();
+            let mut got: Vec<usize> = within.iter().map(|&(i, _)| i).collect();
+            want.sort_unstable();
+            got.sort_unstable();
+            assert_eq!(got, want);
+            let far_one = want.iter().copied().max();
+            assert_eq!(
+                index.any_within(&q, radius, |i| Some(i) == far_one),
+                far_one.is_some()
+            );
+            assert!(!index.any_within(&q, radius, |_| false));
+        }
+    }
+
+    #[test]
+    fn within_is_the_trees_sorted_query_bit_for_bit() {
+        let points = cloud(3000, 3);
+        let index = PointIndex::new(&points);
+        let tree = index.tree.as_ref().unwrap();
+        for q in cloud(40, 4) {
+            for radius in [0.004, 0.011, 0.03] {
+                let mut sorted: Vec<(usize, f64)> = tree
+                    .query(&[q.x, q.y, q.z])
+                    .within::<SquaredEuclidean<f64>>(radius * radius)
+                    .execute()
+                    .into_iter()
+                    .map(|hit| (index.original[hit.item as usize], hit.distance.sqrt()))
+                    .collect();
+                sorted.sort_by(|a, b| a.1.total_cmp(&b.1).then(a.0.cmp(&b.0)));
+                let got = index.within(&q, radius);
+                assert_eq!(got.len(), sorted.len());
+                for (g, w) in got.iter().zip(&sorted) {
+                    assert_eq!(g.0, w.0);
+                    assert_eq!(g.1.to_bits(), w.1.to_bits());
+                }
+            }
         }
     }
 

@@ -102,11 +102,9 @@ pub fn table_walls(mesh: &TriMesh, table: &Plane) -> TriMesh {
         let mut depth_m = PROBE_RADIUS_M;
         while depth_m < (edge_height_m + PROBE_RADIUS_M).min(PROBE_DEPTH_M + PROBE_RADIUS_M) {
             let centre = mid + down * depth_m;
-            if index
-                .within(&centre, PROBE_RADIUS_M)
-                .iter()
-                .any(|&(j, _)| height(&mesh.vertices[j]) < edge_height_m - BELOW_MARGIN_M)
-            {
+            if index.any_within(&centre, PROBE_RADIUS_M, |j| {
+                height(&mesh.vertices[j]) < edge_height_m - BELOW_MARGIN_M
+            }) {
                 return true;
             }
             depth_m += PROBE_RADIUS_M;
