@@ -17,7 +17,7 @@ use super::unknown::{UnknownProbe, UnknownSpace};
 use super::GraspError;
 use crate::fusion::SpaceMap;
 use crate::geometry::neighbours::PointIndex;
-use crate::geometry::{Plane, Point3, Surface, TriMesh};
+use crate::geometry::{MeshError, Plane, Point3, Surface, TriMesh};
 
 /// A surface's planning indexes and the table they were built against.
 pub struct PlanningScene {
@@ -52,7 +52,29 @@ impl PlanningScene {
             || PointIndex::new(&surface.points),
             || ClosingMesh::new(mesh, table),
         );
-        let closing = closing?;
+        Self::from_indexes(surface, index, closing?, table)
+    }
+
+    /// [`PlanningScene::new`] with the mesh already indexed against `table`: `closing` is
+    /// what `ClosingMesh::new` returned for the extraction's mesh, built by a caller that
+    /// had a core free while the surface was still being completed
+    /// (`pipeline::ObjectSession`). The scene, and any error, are the ones `new` gives for
+    /// the same mesh.
+    pub fn with_closing(
+        surface: &Surface,
+        closing: Result<ClosingMesh, MeshError>,
+        table: &Plane,
+    ) -> Result<Self, GraspError> {
+        surface.validate()?;
+        Self::from_indexes(surface, PointIndex::new(&surface.points), closing?, table)
+    }
+
+    fn from_indexes(
+        surface: &Surface,
+        index: PointIndex,
+        closing: ClosingMesh,
+        table: &Plane,
+    ) -> Result<Self, GraspError> {
         let volume = volume_samples(&closing, table);
         let mass =
             MassEstimate::from_samples(&volume, |_| UNIFORM_DENSITY_KG_M3, DensitySource::Uniform);

@@ -117,10 +117,54 @@ pub fn perceive_with<V: KeypointSource>(
     extract: &ExtractConfig,
     options: &PerceiveOptions,
 ) -> Result<Perception, PerceiveError> {
+    let (extraction, keypoints) =
+        extract_and_locate(grid, frames_keypoints, class, given_3d, extract, options)?;
+    let completion =
+        complete_extraction(&extraction, frames_keypoints, &keypoints, class, options)?;
+    Ok(finish(extraction, keypoints, completion))
+}
+
+/// [`perceive_with`], running `beside` on the extraction (before completion has added to
+/// it) on another core while the surface is completed: work that needs only the observed
+/// surface, such as indexing its mesh for the planner, then costs no latency. The
+/// perception is the one `perceive_with` returns.
+pub fn perceive_with_beside<V, R, F>(
+    grid: &PsdfGrid,
+    frames_keypoints: &[V],
+    class: &ClassDef,
+    given_3d: &Keypoints3d,
+    extract: &ExtractConfig,
+    options: &PerceiveOptions,
+    beside: F,
+) -> Result<(Perception, R), PerceiveError>
+where
+    V: KeypointSource + Sync,
+    R: Send,
+    F: FnOnce(&Extraction) -> R + Send,
+{
+    let (extraction, keypoints) =
+        extract_and_locate(grid, frames_keypoints, class, given_3d, extract, options)?;
+    let observed = &extraction;
+    let (completion, beside) = rayon::join(
+        || complete_extraction(observed, frames_keypoints, &keypoints, class, options),
+        || beside(observed),
+    );
+    Ok((finish(extraction, keypoints, completion?), beside))
+}
+
+/// The extraction (a non-empty surface) and the 3-D keypoints.
+fn extract_and_locate<V: KeypointSource>(
+    grid: &PsdfGrid,
+    frames_keypoints: &[V],
+    class: &ClassDef,
+    given_3d: &Keypoints3d,
+    extract: &ExtractConfig,
+    options: &PerceiveOptions,
+) -> Result<(Extraction, Triangulation), PerceiveError> {
     if grid.frames_integrated() == 0 {
         return Err(PerceiveError::NoFrames);
     }
-    let mut extraction = grid.extract(extract)?;
+    let extraction = grid.extract(extract)?;
     if extraction.surface.is_empty() {
         return Err(PerceiveError::EmptySurface);
     }
@@ -133,36 +177,53 @@ pub fn perceive_with<V: KeypointSource>(
             &TriangulationConfig::default(),
         ),
     };
-    // Completion: one call, its points appended to the surface the later stages read.
-    let completion = match &options.completion {
-        Some(config) => {
-            let silhouettes: Vec<_> = frames_keypoints
-                .iter()
-                .filter_map(KeypointSource::silhouette)
-                .collect();
-            let silhouettes: Vec<&Silhouette> = silhouettes.iter().map(|s| s.as_ref()).collect();
-            let seen_free = SeenFree {
-                space: &extraction.space,
-                silhouettes: &silhouettes,
-            };
-            let completion = complete(
-                &extraction,
-                &keypoints.keypoints,
-                class,
-                Some(&options.table),
-                Some(&seen_free),
-                config,
-            )?;
-            extraction.surface.append(&completion.surface);
-            Some(completion)
-        }
-        None => None,
+    Ok((extraction, keypoints))
+}
+
+/// Completion of the observed surface, `None` when it is switched off.
+fn complete_extraction<V: KeypointSource>(
+    extraction: &Extraction,
+    frames_keypoints: &[V],
+    keypoints: &Triangulation,
+    class: &ClassDef,
+    options: &PerceiveOptions,
+) -> Result<Option<Completion>, PerceiveError> {
+    let Some(config) = &options.completion else {
+        return Ok(None);
     };
-    Ok(Perception {
+    let silhouettes: Vec<_> = frames_keypoints
+        .iter()
+        .filter_map(KeypointSource::silhouette)
+        .collect();
+    let silhouettes: Vec<&Silhouette> = silhouettes.iter().map(|s| s.as_ref()).collect();
+    let seen_free = SeenFree {
+        space: &extraction.space,
+        silhouettes: &silhouettes,
+    };
+    Ok(Some(complete(
+        extraction,
+        &keypoints.keypoints,
+        class,
+        Some(&options.table),
+        Some(&seen_free),
+        config,
+    )?))
+}
+
+/// The completed points appended to the surface the later stages read.
+fn finish(
+    mut extraction: Extraction,
+    keypoints: Triangulation,
+    completion: Option<Completion>,
+) -> Perception {
+    if let Some(completion) = &completion {
+        extraction.surface.append(&completion.surface);
+    }
+    Perception {
         extraction,
         keypoints,
         completion,
-    })
+    }
 }
 
 /// Fuses `frames` into a new grid, then [`perceive`]s: the offline path of the CLI and the

@@ -8,13 +8,14 @@
 //! triangulation only needs each view's camera and 2-D detections ([`KeypointView`]).
 
 use super::memory::MemoryBudget;
-use super::perceive::{perceive_with, PerceiveError, PerceiveOptions, Perception};
+use super::perceive::{perceive_with_beside, PerceiveError, PerceiveOptions, Perception};
 use super::plan::{plan, PipelineError, PlanReport, TaskScorer};
 use crate::camera::{Frame, Silhouette};
 use crate::completion::{FreeSpace, SeenFree};
 use crate::fusion::{ExtractConfig, FusionConfig, FusionError, PsdfGrid};
+use crate::geometry::MeshError;
 use crate::geometry::Plane;
-use crate::grasp::{ArmReach, GraspError, Gripper, PlannerConfig, PlanningScene};
+use crate::grasp::{ArmReach, ClosingMesh, GraspError, Gripper, PlannerConfig, PlanningScene};
 use crate::keypoints::{ClassDef, KeypointView, Keypoints3d};
 use crate::segment::{segment_frame, SegmentConfig, SegmentError};
 use std::sync::Arc;
@@ -156,6 +157,9 @@ struct Cached {
     perception: Arc<Perception>,
     perceive_ms: f64,
     scene: Option<Arc<PlanningScene>>,
+    /// The observed mesh indexed against the table while the surface was completed, until
+    /// the scene takes it.
+    closing: Option<Result<ClosingMesh, MeshError>>,
 }
 
 /// One object's fused observations and the state of planning on them.
@@ -348,7 +352,12 @@ impl ObjectSession {
                 // observed mesh and its table walls. The mass is weighed on the observed mesh
                 // completed down to the table.
                 let extraction = &perception.extraction;
-                let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?;
+                let mut scene = match cached.closing.take() {
+                    Some(closing) => {
+                        PlanningScene::with_closing(&extraction.surface, closing, &table)?
+                    }
+                    None => PlanningScene::new(&extraction.surface, &extraction.mesh, &table)?,
+                };
                 scene.set_space(
                     &extraction.surface,
                     extraction.space.clone(),
@@ -397,20 +406,25 @@ impl ObjectSession {
                 table: self.table,
                 ..PerceiveOptions::default()
             };
-            let perception = Arc::new(perceive_with(
+            // The planning scene's largest index, the observed mesh's BVH and table walls,
+            // needs only the extraction: it is built beside the completion.
+            let table = self.table;
+            let (perception, closing) = perceive_with_beside(
                 &self.grid,
                 &self.views,
                 &self.class,
                 &self.given_keypoints_3d,
                 &extract,
                 &options,
-            )?);
+                |extraction| ClosingMesh::new(&extraction.mesh, &table),
+            )?;
             self.cache = Some(Cached {
                 frames_fused: self.frames_fused,
                 seed,
-                perception,
+                perception: Arc::new(perception),
                 perceive_ms: ms_since(started),
                 scene: None,
+                closing: Some(closing),
             });
             self.settle_charge();
         }
@@ -471,6 +485,14 @@ impl ObjectSession {
                 + e.mesh.triangles.len() * 12
                 + e.surface.len() * 72
                 + c.scene.as_ref().map_or(0, |s| s.memory_bytes())
+                + match &c.closing {
+                    // As the scene counts it: vertices, triangles and ~2 BVH nodes each.
+                    Some(Ok(closing)) => closing
+                        .parts()
+                        .map(|(m, _)| m.vertices().len() * 24 + m.indices().len() * 140)
+                        .sum(),
+                    _ => 0,
+                }
         });
         self.grid.memory_bytes() + views + self.given_keypoints_3d.len() * 64 + cache
     }
