@@ -31,8 +31,13 @@ fn main() -> anyhow::Result<()> {
     let mut width = 320u32;
     let mut class_name = "cup".to_string();
     let mut task = "handover".to_string();
+    let mut fingerprint = false;
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
+        if flag == "--fingerprint" {
+            fingerprint = true;
+            continue;
+        }
         let value = args
             .next()
             .ok_or_else(|| anyhow::anyhow!("{flag} needs a value"))?;
@@ -117,6 +122,9 @@ fn main() -> anyhow::Result<()> {
                     g.world_from_tcp.translation.z
                 );
             }
+            if fingerprint {
+                print_fingerprint(&planned);
+            }
         }
     }
     let n = sessions.max(1) as f64;
@@ -132,6 +140,46 @@ fn main() -> anyhow::Result<()> {
         total / n
     );
     Ok(())
+}
+
+/// Everything the first plan produced that a faster build must reproduce exactly: the
+/// perception's sizes and a checksum of its points, the mass, every drop count, and each
+/// grasp's scores and pose to the last bit.
+fn print_fingerprint(planned: &keygrasp::pipeline::SessionPlan) {
+    let perception = &planned.perception;
+    let surface = &perception.extraction.surface;
+    let checksum = surface
+        .points
+        .iter()
+        .chain(&perception.extraction.mesh.vertices)
+        .fold(0u64, |h, p| {
+            p.coords
+                .iter()
+                .fold(h, |h, c| h.rotate_left(7) ^ c.to_bits())
+        });
+    let completed = perception
+        .completion
+        .as_ref()
+        .map_or(0, |c| c.mesh.triangles.len());
+    println!(
+        "surface {} points, mesh {} triangles, completed {completed} triangles, checksum {checksum:016x}",
+        surface.len(),
+        perception.extraction.mesh.triangles.len()
+    );
+    let output = &planned.report.output;
+    if let Some(mass) = &output.mass {
+        println!("mass {mass:?}");
+    }
+    println!("dropped {:?}", output.dropped);
+    for g in &output.grasps {
+        println!(
+            "grasp {:?} width {:e} pose {:?} contacts {:?}",
+            g.score,
+            g.width_m,
+            g.world_from_tcp,
+            g.contacts.iter().map(|c| c.point).collect::<Vec<_>>()
+        );
+    }
 }
 
 /// CPU time the process's threads have run so far, ms (the scheduler's nanosecond counters
