@@ -85,9 +85,11 @@ pub struct App {
     pub metrics: PrometheusHandle,
     /// The memory every session charges before it allocates.
     pub memory: Arc<MemoryPool>,
-    /// The model store, once loaded (`None`: not ready, see `load_error`).
-    models: Option<Models>,
-    load_error: Option<String>,
+    /// The model store, once loaded (unset: not ready, see `load_error`).
+    models: std::sync::OnceLock<Models>,
+    load_error: Mutex<Option<String>>,
+    learning_ok: bool,
+    store_online: AtomicBool,
     ready: AtomicBool,
     draining: AtomicBool,
     drain_over: watch::Sender<bool>,
@@ -112,12 +114,17 @@ impl App {
         );
         let memory = MemoryPool::new(config.sessions.max_total_memory_bytes);
         // A store that fails to load leaves the server up but not ready: health and /readyz
-        // say so, and every planning call answers UNAVAILABLE with the reason.
-        let (models, load_error) = match Models::load(&config.models_dir) {
-            Ok(models) => (Some(models), None),
+        // say so, and every planning call answers UNAVAILABLE with the reason. A database
+        // that is unreachable at start is tried again with backoff (see `fleet`).
+        let is_database = matches!(
+            config.store_spec(),
+            Ok(super::config::StoreSpec::Postgres(_))
+        );
+        let (models, database, load_error) = match super::fleet::load_models(&config) {
+            Ok((models, database)) => (Some(models), database, None),
             Err(err) => {
-                tracing::error!(models_dir = %config.models_dir.display(), error = %err, "cannot load the model store");
-                (None, Some(err.to_string()))
+                tracing::error!(store = %super::fleet::store_label(&config), models_dir = %config.models_dir.display(), error = %err, "cannot load the model store");
+                (None, None, Some(err.to_string()))
             }
         };
         if let Some(models) = &models {
@@ -138,14 +145,22 @@ impl App {
             (Err(why), None) => Some(format!("outcome store: {why}")),
             (_, e) => e,
         };
-        let ready = models.is_some() && learning.is_ok();
+        let learning_ok = learning.is_ok();
+        let ready = models.is_some() && learning_ok;
+        let loaded = models.is_some();
+        let cell = std::sync::OnceLock::new();
+        if let Some(models) = models {
+            let _ = cell.set(models);
+        }
         let app = App {
             config,
             sessions,
             metrics,
             memory,
-            models,
-            load_error,
+            models: cell,
+            load_error: Mutex::new(load_error),
+            learning_ok,
+            store_online: AtomicBool::new(loaded || !is_database),
             ready: AtomicBool::new(ready),
             draining: AtomicBool::new(false),
             drain_over: watch::channel(false).0,
@@ -154,7 +169,39 @@ impl App {
             outcomes: Mutex::new(BTreeMap::new()),
             learning,
         };
-        Ok(Arc::new(app))
+        let app = Arc::new(app);
+        metrics::store_online(app.store_online.load(Ordering::Acquire));
+        if is_database {
+            super::fleet::start(&app, loaded.then_some(database));
+        }
+        Ok(app)
+    }
+
+    /// Installs models loaded after start (a database that was unreachable at start).
+    pub(crate) fn set_models(&self, models: Models) {
+        metrics::register_models(&models.model_versions());
+        if self.models.set(models).is_ok() {
+            *lock(&self.load_error) = None;
+            self.set_store_online(true);
+            self.ready.store(self.learning_ok, Ordering::Release);
+        }
+    }
+
+    /// Why the models are not loaded yet.
+    pub(crate) fn set_load_error(&self, why: String) {
+        *lock(&self.load_error) = Some(why);
+    }
+
+    /// Whether the store answers (a lost database: the last models keep serving).
+    pub(crate) fn set_store_online(&self, online: bool) {
+        self.store_online.store(online, Ordering::Release);
+        metrics::store_online(online);
+    }
+
+    /// False while the database is lost: uploads are refused with UNAVAILABLE, plans go on
+    /// with the models already loaded.
+    pub fn store_online(&self) -> bool {
+        self.store_online.load(Ordering::Acquire)
     }
 
     /// True once the models are loaded and the server can plan, until it starts draining.
@@ -188,10 +235,10 @@ impl App {
 
     /// The loaded models, or UNAVAILABLE with the reason they are not.
     pub fn models(&self) -> Result<&Models, ServiceError> {
-        self.models.as_ref().ok_or_else(|| {
+        self.models.get().ok_or_else(|| {
             ServiceError::Unavailable(format!(
                 "the model store is not loaded: {}",
-                self.load_error.as_deref().unwrap_or("still loading")
+                lock(&self.load_error).as_deref().unwrap_or("still loading")
             ))
         })
     }

@@ -77,6 +77,45 @@ pub enum ArtefactPolicy {
     Capability,
 }
 
+/// Where the run-time state (classes, exemplars, models) lives: `dir:<path>` or a
+/// `postgres://user@host:port/db` URL. Its `Debug` hides a password written in the URL.
+#[derive(Clone, PartialEq, Eq, Deserialize)]
+#[serde(transparent)]
+pub struct StoreSetting(pub String);
+
+impl std::fmt::Debug for StoreSetting {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(f, "{:?}", redact_url(&self.0))
+    }
+}
+
+/// The store URL with any password in its user part replaced by `***`.
+pub fn redact_url(url: &str) -> String {
+    let Some((scheme, rest)) = url.split_once("://") else {
+        return url.to_string();
+    };
+    let (authority, tail) = match rest.find('/') {
+        Some(i) => rest.split_at(i),
+        None => (rest, ""),
+    };
+    match authority.rsplit_once('@') {
+        Some((user, host)) if user.contains(':') => {
+            let name = user.split(':').next().unwrap_or("");
+            format!("{scheme}://{name}:***@{host}{tail}")
+        }
+        _ => url.to_string(),
+    }
+}
+
+/// The parsed [`StoreSetting`].
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum StoreSpec {
+    /// A `models/`-layout directory.
+    Dir(PathBuf),
+    /// A PostgreSQL URL (may hold a password: do not log it, see [`redact_url`]).
+    Postgres(String),
+}
+
 /// Limits on what clients may hold in the server.
 #[derive(Debug, Clone, Deserialize)]
 #[serde(default, deny_unknown_fields)]
@@ -139,6 +178,12 @@ pub struct ServiceConfig {
     pub http_addr: SocketAddr,
     /// The model store: class definitions, exemplars, task models, robot, grippers.
     pub models_dir: PathBuf,
+    /// Where classes, exemplars and models are read and committed: `dir:<path>` or
+    /// `postgres://…`. Absent: `dir:` + `models_dir` (grippers and the arm are always read
+    /// from `models_dir`).
+    pub store: Option<StoreSetting>,
+    /// File holding the database password (else `KEYGRASP_DB_PASSWORD`, else the URL's).
+    pub store_password_file: Option<PathBuf>,
     /// The durable outcome store and exemplar proposals (created if missing). Outcomes
     /// survive restarts here; the calibration prior is `<models_dir>/calibration.json`.
     pub outcomes_dir: PathBuf,
@@ -171,6 +216,8 @@ impl Default for ServiceConfig {
             grpc_addr: SocketAddr::from(([0, 0, 0, 0], 50051)),
             http_addr: SocketAddr::from(([0, 0, 0, 0], 8080)),
             models_dir: PathBuf::from("models"),
+            store: None,
+            store_password_file: None,
             outcomes_dir: PathBuf::from("outcomes"),
             admin_token: None,
             log_format: LogFormat::Text,
@@ -212,8 +259,26 @@ impl ServiceConfig {
         toml::from_str(text)
     }
 
+    /// Where the run-time state lives.
+    pub fn store_spec(&self) -> Result<StoreSpec, ConfigError> {
+        let Some(StoreSetting(text)) = &self.store else {
+            return Ok(StoreSpec::Dir(self.models_dir.clone()));
+        };
+        if text.starts_with("postgres://") || text.starts_with("postgresql://") {
+            return Ok(StoreSpec::Postgres(text.clone()));
+        }
+        match text.strip_prefix("dir:") {
+            Some(path) if !path.is_empty() => Ok(StoreSpec::Dir(PathBuf::from(path))),
+            _ => Err(ConfigError::Invalid(format!(
+                "store must be \"dir:<path>\" or \"postgres://user@host:port/db\", got {:?}",
+                redact_url(text)
+            ))),
+        }
+    }
+
     /// Rejects limits that would make the server useless or unsafe.
     pub fn validate(&self) -> Result<(), ConfigError> {
+        self.store_spec()?;
         let s = &self.sessions;
         let bad = |what: &str| Err(ConfigError::Invalid(what.to_string()));
         if s.max_sessions == 0 || s.max_frames_per_session == 0 || s.max_frame_pixels == 0 {
@@ -283,6 +348,35 @@ mod tests {
         assert_eq!(defaults.plan_artefacts, ArtefactPolicy::Token);
         assert_eq!(defaults.sessions.client_key, ClientKeySource::Peer);
         assert_eq!(defaults.drain_deadline_s, 20.0);
+    }
+
+    #[test]
+    fn store_settings_parse_and_hide_passwords() {
+        let config = ServiceConfig::default();
+        assert_eq!(
+            config.store_spec().unwrap(),
+            StoreSpec::Dir("models".into())
+        );
+        let config =
+            ServiceConfig::from_toml("store = \"postgres://kg:s3cret@db:5432/keygrasp\"\n")
+                .unwrap();
+        assert!(matches!(
+            config.store_spec().unwrap(),
+            StoreSpec::Postgres(_)
+        ));
+        let shown = format!("{config:?}");
+        assert!(!shown.contains("s3cret"), "{shown}");
+        assert!(
+            shown.contains("postgres://kg:***@db:5432/keygrasp"),
+            "{shown}"
+        );
+        let config = ServiceConfig::from_toml("store = \"dir:/srv/models\"\n").unwrap();
+        assert_eq!(
+            config.store_spec().unwrap(),
+            StoreSpec::Dir("/srv/models".into())
+        );
+        let config = ServiceConfig::from_toml("store = \"mysql://x\"\n").unwrap();
+        assert!(config.validate().is_err());
     }
 
     #[test]

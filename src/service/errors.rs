@@ -165,6 +165,10 @@ impl From<StoreError> for ServiceError {
                 ServiceError::InvalidArgument(err.to_string())
             }
             StoreError::NotFound { .. } => ServiceError::NotFound(err.to_string()),
+            // Another replica published first: the client retries against the new state.
+            StoreError::Conflict(_) => ServiceError::FailedPrecondition(err.to_string()),
+            // The database is away: this replica serves its last models read-only.
+            StoreError::Database { .. } => ServiceError::Unavailable(err.to_string()),
             // The store's own files are broken or the disk failed: the operator's problem.
             StoreError::Io { .. }
             | StoreError::BadJson { .. }

@@ -13,7 +13,8 @@
 //! `http_duration_seconds{route}`, `stage_duration_seconds{stage}`, `sessions_open`,
 //! `sessions_expired_total`, `frames_fused_total`, `plans_total{mode,model}`,
 //! `retrains_total{model,result}`, `retrain_duration_seconds{model}`,
-//! `outcomes_total{model,held,task_met,synthetic}`.
+//! `outcomes_total{model,held,task_met,synthetic}`, `store_duration_seconds{op}`,
+//! `store_events_total{event}`, `store_online`, `models_reloaded_total{model}`.
 
 use metrics::Unit;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
@@ -89,7 +90,7 @@ enum Kind {
     Histogram,
 }
 
-const FAMILIES: [Family; 14] = [
+const FAMILIES: [Family; 18] = [
     Family {
         name: "keygrasp_rpc_requests_total",
         kind: Kind::Counter,
@@ -180,6 +181,34 @@ const FAMILIES: [Family; 14] = [
                server gave, against the real outcomes reported for them, by model \
                (class/task@version); 0 until a real outcome is reported (ratio).",
     },
+    Family {
+        name: "keygrasp_store_duration_seconds",
+        kind: Kind::Histogram,
+        unit: Unit::Seconds,
+        help: "Wall time of a call to the run-time state store (open, catch_up), by \
+               operation (seconds).",
+    },
+    Family {
+        name: "keygrasp_store_events_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Events of the database listener: connected, changed (a model notification), \
+               lost (count).",
+    },
+    Family {
+        name: "keygrasp_store_online",
+        kind: Kind::Gauge,
+        unit: Unit::Count,
+        help: "1 while the store is reachable (always 1 for a directory), 0 while a database \
+               is lost and the replica serves its last models read-only (count).",
+    },
+    Family {
+        name: "keygrasp_models_reloaded_total",
+        kind: Kind::Counter,
+        unit: Unit::Count,
+        help: "Model versions committed by another replica and swapped in here, by model \
+               (count).",
+    },
 ];
 
 /// Installs the global recorder on first use, describes and registers every family, and
@@ -231,6 +260,40 @@ fn describe_and_register() {
         let _ = metrics::histogram!("keygrasp_stage_duration_seconds", "stage" => stage);
     }
     let _ = metrics::counter!("keygrasp_plans_total", "mode" => "baseline", "model" => "baseline");
+    for op in ["open", "catch_up"] {
+        let _ = metrics::histogram!("keygrasp_store_duration_seconds", "op" => op);
+    }
+    for event in ["connected", "changed", "lost"] {
+        let _ = metrics::counter!("keygrasp_store_events_total", "event" => event);
+    }
+    metrics::gauge!("keygrasp_store_online").set(1.0);
+}
+
+/// Records one timed store call.
+pub fn store_call(op: &'static str, elapsed: Duration) {
+    metrics::histogram!("keygrasp_store_duration_seconds", "op" => op)
+        .record(elapsed.as_secs_f64());
+}
+
+/// Counts one listener event.
+pub fn store_event(event: &crate::store::StoreEvent) {
+    let name = match event {
+        crate::store::StoreEvent::Connected => "connected",
+        crate::store::StoreEvent::Changed { .. } => "changed",
+        crate::store::StoreEvent::Lost(_) => "lost",
+    };
+    metrics::counter!("keygrasp_store_events_total", "event" => name).increment(1);
+}
+
+/// Whether the store is reachable.
+pub fn store_online(online: bool) {
+    metrics::gauge!("keygrasp_store_online").set(if online { 1.0 } else { 0.0 });
+}
+
+/// Counts a model version swapped in from another replica.
+pub fn model_reloaded(model: &str, version: u64) {
+    let _ = version;
+    metrics::counter!("keygrasp_models_reloaded_total", "model" => model.to_string()).increment(1);
 }
 
 /// Registers at zero the series of every loaded model, given as (`class/task`, version):

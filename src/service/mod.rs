@@ -20,6 +20,7 @@ pub mod convert;
 pub mod dashboard;
 pub mod deadline;
 pub mod errors;
+mod fleet;
 pub mod grpc;
 pub mod http;
 pub mod http_learning;

@@ -6,13 +6,19 @@
 //! models it started with. Uploads are serialised by a writer lock: the registry is cloned
 //! (cheap: models sit behind `Arc`s), the clone validates, stores and refits, and only then
 //! replaces the current one. A failed upload changes nothing.
+//!
+//! The run-time state (classes, exemplars, models) lives in a [`StateStore`]: the `models/`
+//! directory or a database shared by a fleet. With a shared store, [`Models::catch_up`]
+//! takes in the versions other replicas committed (on their notification, or on
+//! reconnecting after missing some), and an upload catches up first, so it refits on top of
+//! the newest version; only the replica that received the upload trains.
 
 use super::errors::ServiceError;
 use super::sessions::lock;
 use crate::grasp::Gripper;
 use crate::keypoints::ClassDef;
 use crate::robot::{Robot, URDF_RELATIVE_PATH};
-use crate::store::ModelStore;
+use crate::store::{ModelStore, StateStore};
 use crate::task_model::{AddedExemplar, Exemplar, ModelRegistry, TaskModel};
 use std::collections::BTreeMap;
 use std::path::Path;
@@ -37,8 +43,11 @@ pub struct ModelRow {
 
 /// The loaded model store.
 pub struct Models {
-    /// The store on disk.
-    pub store: ModelStore,
+    /// The shipped files: the arm and the grippers (and, with the directory backend, the
+    /// run-time state too).
+    pub files: ModelStore,
+    /// Where classes, exemplars and models are read and committed.
+    pub state: Arc<dyn StateStore>,
     registry: RwLock<Arc<ModelRegistry>>,
     writer: Mutex<()>,
     /// The arm (`robots/panda.urdf`).
@@ -48,16 +57,22 @@ pub struct Models {
 }
 
 impl Models {
-    /// Opens the store and loads everything; errors name the file at fault.
+    /// Opens the directory store and loads everything; errors name the file at fault.
     pub fn load(dir: &Path) -> Result<Models, ServiceError> {
+        let store = ModelStore::open(dir)?;
+        Self::load_with_state(dir, Arc::new(store))
+    }
+
+    /// Loads the arm and grippers from `dir` and the run-time state from `state`.
+    pub fn load_with_state(dir: &Path, state: Arc<dyn StateStore>) -> Result<Models, ServiceError> {
         let store = ModelStore::open(dir)?;
         // A writer killed mid-upload leaves a temporary file and a model that does not list
         // the exemplar it stored: both are put right before anything is served.
         for path in store.remove_stale_temp_files()? {
             tracing::warn!(path = %path.display(), "removed a stale temporary file");
         }
-        let mut registry = ModelRegistry::load(&store)?;
-        for r in registry.reconcile(&store) {
+        let mut registry = ModelRegistry::load(&*state)?;
+        for r in registry.reconcile(&*state) {
             match &r.result {
                 Ok(model) => {
                     tracing::warn!(model = %model.id(), version = model.version, "model refitted: it lagged its exemplar files")
@@ -70,7 +85,7 @@ impl Models {
         if registry.classes().is_empty() {
             return Err(ServiceError::Unavailable(format!(
                 "model store {} has no class definitions",
-                dir.display()
+                state.location()
             )));
         }
         let robot = Robot::from_urdf(&store.path(Path::new(URDF_RELATIVE_PATH))?)?;
@@ -92,7 +107,8 @@ impl Models {
             )));
         }
         Ok(Models {
-            store,
+            files: store,
+            state,
             registry: RwLock::new(Arc::new(registry)),
             writer: Mutex::new(()),
             robot: Arc::new(robot),
@@ -184,8 +200,9 @@ impl Models {
     /// Stores an exemplar, refits its model and swaps it in (blocking: call off the runtime).
     pub fn add_exemplar(&self, exemplar: Exemplar) -> Result<AddedExemplar, ServiceError> {
         let _writer = lock(&self.writer);
+        self.catch_up_locked_if_shared()?;
         let mut next = (*self.registry()).clone();
-        let added = next.add_exemplar(&self.store, exemplar)?;
+        let added = next.add_exemplar(&*self.state, exemplar)?;
         self.swap(next);
         Ok(added)
     }
@@ -194,8 +211,9 @@ impl Models {
     pub fn delete_exemplar(&self, id: &str) -> Result<Arc<TaskModel>, ServiceError> {
         crate::store::validate_name(id)?;
         let _writer = lock(&self.writer);
+        self.catch_up_locked_if_shared()?;
         let mut next = (*self.registry()).clone();
-        let model = next.delete_exemplar(&self.store, id)?;
+        let model = next.delete_exemplar(&*self.state, id)?;
         self.swap(next);
         Ok(model)
     }
@@ -203,6 +221,45 @@ impl Models {
     /// A stored exemplar.
     pub fn exemplar(&self, id: &str) -> Result<Exemplar, ServiceError> {
         crate::store::validate_name(id)?;
-        Ok(self.registry().get_exemplar(&self.store, id)?)
+        Ok(self.registry().get_exemplar(&*self.state, id)?)
+    }
+
+    /// Takes in every model version the store holds that this replica does not serve yet
+    /// (blocking). Returns the (`class/task`, version) pairs swapped in.
+    pub fn catch_up(&self) -> Result<Vec<(String, u64)>, ServiceError> {
+        let _writer = lock(&self.writer);
+        self.catch_up_locked()
+    }
+
+    fn catch_up_locked_if_shared(&self) -> Result<(), ServiceError> {
+        if self.state.is_shared() {
+            self.catch_up_locked()?;
+        }
+        Ok(())
+    }
+
+    fn catch_up_locked(&self) -> Result<Vec<(String, u64)>, ServiceError> {
+        let stored = self.state.model_versions()?;
+        let current = self.registry();
+        let mut next: Option<ModelRegistry> = None;
+        let mut swapped = Vec::new();
+        for ((class, task), version) in stored {
+            let serving = current
+                .models()
+                .get(&(class.clone(), task.clone()))
+                .map(|m| m.version);
+            // A class this replica was not started with needs a restart to be served.
+            if serving == Some(version) || !current.classes().contains_key(&class) {
+                continue;
+            }
+            let registry = next.get_or_insert_with(|| (*current).clone());
+            if let Some(model) = registry.load_stored(&*self.state, &class, &task)? {
+                swapped.push((model.id(), model.version));
+            }
+        }
+        if let Some(next) = next {
+            self.swap(next);
+        }
+        Ok(swapped)
     }
 }

@@ -82,6 +82,7 @@ pub async fn run_app(
         .with_graceful_shutdown(stopped(stop_rx.clone()));
 
     let sweeper = spawn_sweeper(app.clone(), stop_rx.clone());
+    let health_watch = spawn_health_watch(app.clone(), health_reporter.clone(), stop_rx.clone());
 
     tracing::info!(%grpc_addr, %http_addr, ready = app.is_ready(), "keygrasp serving");
     let servers = async { tokio::join!(grpc, http) };
@@ -99,6 +100,7 @@ pub async fn run_app(
         () = hard_stop => None,
     };
     sweeper.abort();
+    health_watch.abort();
     match finished {
         Some((grpc_result, http_result)) => {
             grpc_result.map_err(|e| ServiceError::Internal(format!("gRPC server: {e}")))?;
@@ -169,6 +171,34 @@ fn spawn_drain(
         tokio::time::sleep(drain).await;
         app.end_drain();
     });
+}
+
+/// Keeps gRPC health in step with readiness, which changes after start when the store
+/// (a database unreachable at start) is loaded later.
+fn spawn_health_watch(
+    app: Arc<App>,
+    health: tonic_health::server::HealthReporter,
+    mut stop: watch::Receiver<bool>,
+) -> tokio::task::JoinHandle<()> {
+    tokio::spawn(async move {
+        let mut ticker = tokio::time::interval(Duration::from_millis(250));
+        let mut serving = app.is_ready();
+        loop {
+            let stopped = tokio::select! {
+                _ = ticker.tick() => false,
+                _ = stop.wait_for(|s| *s) => true,
+            };
+            if stopped {
+                break;
+            }
+            let now = app.is_ready();
+            if now != serving {
+                serving = now;
+                set_health(&health, now).await;
+                tracing::info!(ready = now, "readiness changed");
+            }
+        }
+    })
 }
 
 /// Closes idle sessions every `sweep_interval_s` until the stop signal.

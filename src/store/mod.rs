@@ -19,11 +19,19 @@
 //!   root (`..`, `/`, absolute paths, hidden files are all refused).
 
 mod atomic;
+mod backend;
+mod copy;
+mod dir_backend;
 mod model_store;
+pub mod postgres;
 mod stale;
 
 pub use atomic::write_atomic;
+pub use backend::{model_text, parse_model, ExemplarChange, ModelVersions, StateStore};
+pub use copy::{copy_state, CopyReport};
+pub use dir_backend::dir_of;
 pub use model_store::{class_path, ModelStore, CLASSES_DIR};
+pub use postgres::{PgConfig, PgStore, StoreEvent, NOTIFY_CHANNEL};
 pub use stale::STALE_AFTER;
 
 use std::path::PathBuf;
@@ -98,6 +106,18 @@ pub enum StoreError {
         path: PathBuf,
         /// What is wrong.
         why: String,
+    },
+    /// A write lost a race with another writer (a model version already published by
+    /// another replica, an id already stored).
+    #[error("conflict: {0}")]
+    Conflict(String),
+    /// The database could not be reached or refused a statement.
+    #[error("database: cannot {action}: {message}")]
+    Database {
+        /// What we were doing.
+        action: &'static str,
+        /// The driver's message (never the password).
+        message: String,
     },
     /// A value could not be serialised to JSON.
     #[error("{path}: cannot serialise: {message}")]

@@ -16,6 +16,7 @@ pub const CLASSES_DIR: &str = "classes";
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub struct ModelStore {
     root: PathBuf,
+    outcomes_dir: Option<PathBuf>,
 }
 
 impl ModelStore {
@@ -24,6 +25,7 @@ impl ModelStore {
         match std::fs::metadata(root) {
             Ok(meta) if meta.is_dir() => Ok(ModelStore {
                 root: root.to_path_buf(),
+                outcomes_dir: None,
             }),
             Ok(_) => Err(StoreError::BadPath {
                 path: root.to_path_buf(),
@@ -48,6 +50,18 @@ impl ModelStore {
             source,
         })?;
         Self::open(root)
+    }
+
+    /// The same store with its outcome records in `dir` (`<dir>/records/<id>.json`, the
+    /// layout of `outcomes::OutcomeStore`); without one the store keeps no outcomes.
+    pub fn with_outcomes_dir(mut self, dir: &Path) -> Self {
+        self.outcomes_dir = Some(dir.to_path_buf());
+        self
+    }
+
+    /// The outcome directory, if one was given.
+    pub fn outcomes_dir(&self) -> Option<&Path> {
+        self.outcomes_dir.as_deref()
     }
 
     /// The root directory.
@@ -99,6 +113,15 @@ impl ModelStore {
             create_dirs_durably(parent)?;
         }
         write_atomic(&path, &bytes)
+    }
+
+    /// Writes `bytes` atomically to `rel`, creating parent directories as needed.
+    pub fn write_bytes(&self, rel: &Path, bytes: &[u8]) -> Result<(), StoreError> {
+        let path = self.path(rel)?;
+        if let Some(parent) = path.parent() {
+            create_dirs_durably(parent)?;
+        }
+        write_atomic(&path, bytes)
     }
 
     /// The files directly inside `rel_dir` (relative store paths, sorted by name), skipping
@@ -245,7 +268,7 @@ pub fn class_path(name: &str) -> Result<PathBuf, StoreError> {
     Ok(Path::new(CLASSES_DIR).join(format!("{name}.json")))
 }
 
-fn parse_json<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, StoreError> {
+pub(crate) fn parse_json<T: DeserializeOwned>(path: &Path, bytes: &[u8]) -> Result<T, StoreError> {
     serde_json::from_slice(bytes).map_err(|e| {
         let (line, column, message) = (e.line(), e.column(), e.to_string());
         match e.classify() {

@@ -27,7 +27,10 @@ pub mod train;
 
 pub use exemplar::Exemplar;
 pub use model::{KeypointDensity, LinkModel, TaskModel};
-pub use registry::{AddedExemplar, ModelRegistry, Reconciled, ResolvedModel};
+pub use registry::{
+    exemplar_dir, model_path, read_exemplars, AddedExemplar, ModelRegistry, Reconciled,
+    ResolvedModel,
+};
 pub use sequence::{TaskConflict, TaskFactor, TaskSequence};
 pub use train::{train, train_with, FitMethod, TrainConfig};
 

@@ -7,9 +7,9 @@
 //! swaps the new one in; plans in flight keep the models they resolved. Writers must be
 //! serialised by the caller (one upload at a time), readers never wait.
 //!
-//! Store layout: `exemplars/<class>/<task>/<id>.json`, `task_models/<class>/<task>.json`.
-//! Every write is atomic (`store::ModelStore::write_json`); an upload that fails to train
-//! removes the exemplar it wrote, so a rejected upload leaves the store as it was.
+//! The registry reads and writes through a [`StateStore`] (the `models/` directory or
+//! PostgreSQL). An upload trains first and stores afterwards, the exemplar and the new model
+//! version in one [`StateStore::commit_model`], so a rejected upload stores nothing.
 
 use super::exemplar::Exemplar;
 use super::model::TaskModel;
@@ -17,7 +17,7 @@ use super::train::{train_with, TrainConfig};
 use super::TaskModelError;
 use crate::geometry::Point3;
 use crate::keypoints::{ClassDef, Keypoints3d};
-use crate::store::{validate_name, ModelStore};
+use crate::store::{model_text, parse_model, validate_name, ExemplarChange, StateStore};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::sync::Arc;
@@ -148,13 +148,13 @@ pub fn exemplar_dir(class: &str, task: &str) -> PathBuf {
 
 impl ModelRegistry {
     /// Loads every class definition, every stored model and the exemplar index.
-    pub fn load(store: &ModelStore) -> Result<Self, TaskModelError> {
+    pub fn load(store: &dyn StateStore) -> Result<Self, TaskModelError> {
         Self::load_with(store, TrainConfig::default())
     }
 
     /// As [`ModelRegistry::load`], retraining with `train_config` from then on.
     pub fn load_with(
-        store: &ModelStore,
+        store: &dyn StateStore,
         train_config: TrainConfig,
     ) -> Result<Self, TaskModelError> {
         let classes: BTreeMap<String, Arc<ClassDef>> = store
@@ -171,19 +171,19 @@ impl ModelRegistry {
                 }
                 validate_name(name)?;
                 validate_name(task)?;
-                let rel = model_path(name, task);
-                if store.root().join(&rel).is_file() {
-                    let model: TaskModel = store.read_json(&rel)?;
-                    if model.class != *name || model.task != *task {
-                        return Err(TaskModelError::Mismatch {
-                            what: format!("model file {}", rel.display()),
+                if let Some(text) = store.model_json(name, task)? {
+                    let at = Path::new(&store.location()).join(model_path(name, task));
+                    let model = parse_model(&at, name, task, &text).map_err(|e| match e {
+                        crate::store::StoreError::Invalid { why, .. } => TaskModelError::Mismatch {
+                            what: format!("model {}", model_path(name, task).display()),
                             expected: format!("{name}/{task}"),
-                            got: model.id(),
-                        });
-                    }
+                            got: why,
+                        },
+                        other => other.into(),
+                    })?;
                     models.insert((name.clone(), task.clone()), Arc::new(model));
                 }
-                for id in list_exemplar_ids(store, name, task)? {
+                for id in store.exemplar_ids(name, task)? {
                     exemplars.insert(id, (name.clone(), task.clone()));
                 }
             }
@@ -266,7 +266,7 @@ impl ModelRegistry {
     /// store and the registry are left as they were.
     pub fn add_exemplar(
         &mut self,
-        store: &ModelStore,
+        store: &dyn StateStore,
         exemplar: Exemplar,
     ) -> Result<AddedExemplar, TaskModelError> {
         let class = self.class(&exemplar.class)?.clone();
@@ -278,30 +278,20 @@ impl ModelRegistry {
             return Err(TaskModelError::ExemplarExists(exemplar.id));
         }
         let (class_name, task) = (exemplar.class.clone(), exemplar.task.clone());
-        let rel = exemplar_dir(&class_name, &task).join(format!("{}.json", exemplar.id));
-        store.write_json(&rel, &exemplar)?;
-        match self.refit(store, &class, &task) {
-            Ok(model) => {
-                self.exemplars
-                    .insert(exemplar.id.clone(), (class_name, task));
-                Ok(AddedExemplar {
-                    exemplar_id: exemplar.id,
-                    model,
-                })
-            }
-            Err(e) => {
-                // Put the store back as it was; the training error is the one to report.
-                let _ = store.remove(&rel);
-                Err(e)
-            }
-        }
+        let model = self.refit(store, &class, &task, ExemplarChange::Add(&exemplar))?;
+        self.exemplars
+            .insert(exemplar.id.clone(), (class_name, task));
+        Ok(AddedExemplar {
+            exemplar_id: exemplar.id,
+            model,
+        })
     }
 
     /// Removes a stored exemplar and refits its model. The last exemplar of a model cannot
     /// be deleted (that would leave the task without a model).
     pub fn delete_exemplar(
         &mut self,
-        store: &ModelStore,
+        store: &dyn StateStore,
         id: &str,
     ) -> Result<Arc<TaskModel>, TaskModelError> {
         let (class_name, task) = self
@@ -317,19 +307,9 @@ impl ModelRegistry {
             });
         }
         let class = self.class(&class_name)?.clone();
-        let rel = exemplar_dir(&class_name, &task).join(format!("{id}.json"));
-        let exemplar: Exemplar = store.read_json(&rel)?;
-        store.remove(&rel)?;
-        match self.refit(store, &class, &task) {
-            Ok(model) => {
-                self.exemplars.remove(id);
-                Ok(model)
-            }
-            Err(e) => {
-                let _ = store.write_json(&rel, &exemplar);
-                Err(e)
-            }
-        }
+        let model = self.refit(store, &class, &task, ExemplarChange::Remove(id))?;
+        self.exemplars.remove(id);
+        Ok(model)
     }
 
     /// Makes every model's `exemplar_ids` match the exemplar files on disk, refitting the
@@ -340,7 +320,7 @@ impl ModelRegistry {
     ///
     /// Returns one entry per (class, task) looked at and changed: the refitted model, or
     /// the error that kept it stale (the old model keeps serving).
-    pub fn reconcile(&mut self, store: &ModelStore) -> Vec<Reconciled> {
+    pub fn reconcile(&mut self, store: &dyn StateStore) -> Vec<Reconciled> {
         let mut out = Vec::new();
         let classes: Vec<Arc<ClassDef>> = self.classes.values().cloned().collect();
         for class in classes {
@@ -359,7 +339,7 @@ impl ModelRegistry {
                 if consistent || on_disk.is_empty() {
                     continue;
                 }
-                let result = self.refit(store, &class, task);
+                let result = self.refit(store, &class, task, ExemplarChange::None);
                 out.push(Reconciled {
                     class: class.name.clone(),
                     task: task.clone(),
@@ -370,20 +350,58 @@ impl ModelRegistry {
         out
     }
 
+    /// Replaces (class, task)'s model and exemplar index with what `store` holds now: how a
+    /// replica takes in a version another replica committed. Returns the model, `None` if
+    /// the store has none.
+    pub fn load_stored(
+        &mut self,
+        store: &dyn StateStore,
+        class: &str,
+        task: &str,
+    ) -> Result<Option<Arc<TaskModel>>, TaskModelError> {
+        let def = self.class(class)?.clone();
+        if !def.tasks.iter().any(|t| t == task) {
+            return Err(TaskModelError::UnknownTask {
+                class: class.to_string(),
+                task: task.to_string(),
+                supported: def.tasks.join(", "),
+            });
+        }
+        let Some(text) = store.model_json(class, task)? else {
+            return Ok(None);
+        };
+        let at = Path::new(&store.location()).join(model_path(class, task));
+        let model = Arc::new(parse_model(&at, class, task, &text)?);
+        let ids = store.exemplar_ids(class, task)?;
+        self.exemplars
+            .retain(|_, (c, t)| !(c.as_str() == class && t.as_str() == task));
+        for id in ids {
+            self.exemplars
+                .insert(id, (class.to_string(), task.to_string()));
+        }
+        self.models
+            .insert((class.to_string(), task.to_string()), model.clone());
+        Ok(Some(model))
+    }
+
     /// A stored exemplar by id.
-    pub fn get_exemplar(&self, store: &ModelStore, id: &str) -> Result<Exemplar, TaskModelError> {
+    pub fn get_exemplar(
+        &self,
+        store: &dyn StateStore,
+        id: &str,
+    ) -> Result<Exemplar, TaskModelError> {
         let (class, task) = self
             .exemplars
             .get(id)
             .ok_or_else(|| TaskModelError::ExemplarNotFound(id.to_string()))?;
-        Ok(store.read_json(&exemplar_dir(class, task).join(format!("{id}.json")))?)
+        Ok(store.exemplar(class, task, id)?)
     }
 
     /// Refits (class, task) from its stored exemplars and stores the model if its content
     /// changed (version + 1); an unchanged refit keeps the stored file byte for byte.
     pub fn retrain(
         &mut self,
-        store: &ModelStore,
+        store: &dyn StateStore,
         class: &str,
         task: &str,
     ) -> Result<Arc<TaskModel>, TaskModelError> {
@@ -395,16 +413,34 @@ impl ModelRegistry {
                 from: borrow.class.clone(),
             });
         }
-        self.refit(store, &def, task)
+        self.refit(store, &def, task, ExemplarChange::None)
     }
 
+    /// Trains (class, task) from its stored exemplars with `change` applied, and commits the
+    /// model with the change. A refit that gives the stored model back unchanged (same text,
+    /// same version) with no exemplar change stores nothing.
     fn refit(
         &mut self,
-        store: &ModelStore,
+        store: &dyn StateStore,
         class: &ClassDef,
         task: &str,
+        change: ExemplarChange<'_>,
     ) -> Result<Arc<TaskModel>, TaskModelError> {
-        let exemplars = read_exemplars(store, &class.name, task)?;
+        let mut exemplars = read_exemplars(store, &class.name, task)?;
+        match change {
+            ExemplarChange::None => {}
+            ExemplarChange::Add(exemplar) => {
+                exemplars.push(exemplar.clone());
+                exemplars.sort_by(|a, b| a.id.cmp(&b.id));
+            }
+            ExemplarChange::Remove(id) => {
+                let before = exemplars.len();
+                exemplars.retain(|e| e.id != id);
+                if exemplars.len() == before {
+                    return Err(TaskModelError::ExemplarNotFound(id.to_string()));
+                }
+            }
+        }
         let key = (class.name.clone(), task.to_string());
         let previous = self.models.get(&key).cloned();
         let previous_version = previous.as_ref().map_or(0, |m| m.version);
@@ -415,67 +451,43 @@ impl ModelRegistry {
             previous_version,
             &self.train_config,
         )?;
-        if let Some(old) = &previous {
+        if let (Some(old), ExemplarChange::None) = (&previous, change) {
             let mut same = model.clone();
             same.version = old.version;
-            // Compare as text with the file: a model read back from JSON need not give back
-            // the last bit of every float (the mixture also renormalises its weights).
-            let rel = model_path(&class.name, task);
-            let on_disk = store.path(&rel).ok().and_then(|p| std::fs::read(p).ok());
-            let as_written = serde_json::to_vec_pretty(&same).ok().map(|mut text| {
-                text.push(b'\n');
-                text
-            });
-            if on_disk.is_some() && on_disk == as_written {
+            // Compare as text with what is stored: a model read back from JSON need not give
+            // back the last bit of every float (the mixture also renormalises its weights).
+            let stored = store.model_json(&class.name, task)?;
+            if stored.is_some() && stored == model_text(&same).ok() {
                 return Ok(old.clone());
             }
         }
-        store.write_json(&model_path(&class.name, task), &model)?;
+        store.commit_model(change, &model)?;
         let model = Arc::new(model);
         self.models.insert(key, model.clone());
         Ok(model)
     }
 }
 
-/// Ids of the exemplar files of (class, task), sorted; none if the directory does not exist.
-fn list_exemplar_ids(
-    store: &ModelStore,
-    class: &str,
-    task: &str,
-) -> Result<Vec<String>, TaskModelError> {
-    let dir = exemplar_dir(class, task);
-    if !store.root().join(&dir).is_dir() {
-        return Ok(Vec::new());
-    }
-    let mut ids: Vec<String> = store
-        .list(&dir)?
-        .iter()
-        .filter(|p| p.extension().is_some_and(|e| e == "json"))
-        .filter_map(|p| p.file_stem().and_then(|s| s.to_str()).map(str::to_string))
-        .collect();
-    ids.sort();
-    Ok(ids)
-}
-
 /// Every stored exemplar of (class, task), in id order.
 pub fn read_exemplars(
-    store: &ModelStore,
+    store: &dyn StateStore,
     class: &str,
     task: &str,
 ) -> Result<Vec<Exemplar>, TaskModelError> {
-    list_exemplar_ids(store, class, task)?
+    validate_name(class)?;
+    validate_name(task)?;
+    store
+        .exemplar_ids(class, task)?
         .iter()
         .map(|id| {
-            let rel = exemplar_dir(class, task).join(format!("{id}.json"));
-            let exemplar: Exemplar = store.read_json(&rel)?;
-            if exemplar.class != class || exemplar.task != task {
-                return Err(TaskModelError::Mismatch {
-                    what: format!("exemplar file {}", rel.display()),
+            store.exemplar(class, task, id).map_err(|e| match e {
+                crate::store::StoreError::Invalid { path, why } => TaskModelError::Mismatch {
+                    what: format!("exemplar {}", path.display()),
                     expected: format!("{class}/{task}"),
-                    got: format!("{}/{}", exemplar.class, exemplar.task),
-                });
-            }
-            Ok(exemplar)
+                    got: why,
+                },
+                other => other.into(),
+            })
         })
         .collect()
 }

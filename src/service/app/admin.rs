@@ -10,6 +10,19 @@ use std::sync::Arc;
 use std::time::Instant;
 
 impl App {
+    /// UNAVAILABLE while the database is lost: the replica serves read-only.
+    fn writable(&self) -> Result<(), ServiceError> {
+        if self.store_online() {
+            Ok(())
+        } else {
+            Err(ServiceError::Unavailable(
+                "the model database is unreachable: this replica serves its last models \
+                 read-only; retry the upload later"
+                    .into(),
+            ))
+        }
+    }
+
     /// Every (class, task) the server can plan for.
     pub fn list_models(&self) -> Result<Vec<ModelRow>, ServiceError> {
         Ok(self.models()?.rows())
@@ -40,6 +53,7 @@ impl App {
         exemplar: Exemplar,
     ) -> Result<AddedExemplar, ServiceError> {
         self.models()?;
+        self.writable()?;
         let app = self.clone();
         let model = format!("{}/{}", exemplar.class, exemplar.task);
         let start = Instant::now();
@@ -71,6 +85,7 @@ impl App {
         id: &str,
     ) -> Result<Arc<TaskModel>, ServiceError> {
         self.models()?;
+        self.writable()?;
         let app = self.clone();
         let owned = id.to_string();
         let start = Instant::now();

@@ -1,0 +1,320 @@
+//! One store test suite, run against both backends of `StateStore`: the `models/`
+//! directory and PostgreSQL (a throwaway cluster, see `pg_common`). Each case gets a fresh
+//! store seeded (where it needs one) by `copy_state` from the shipped models.
+
+mod pg_common;
+
+use keygrasp::outcomes::{OutcomeKey, OutcomeRecord};
+use keygrasp::store::{copy_state, model_text, ExemplarChange, ModelStore, StateStore, StoreError};
+use keygrasp::task_model::{Exemplar, ModelRegistry};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+type MakeStore<'a> = dyn FnMut() -> Arc<dyn StateStore> + 'a;
+
+fn shipped() -> ModelStore {
+    ModelStore::open(&PathBuf::from(concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/models"
+    )))
+    .unwrap()
+}
+
+fn seeded(make: &mut MakeStore) -> Arc<dyn StateStore> {
+    let store = make();
+    let report = copy_state(&shipped(), &*store, false).unwrap();
+    assert!(report.classes >= 6 && report.models >= 9, "{report:?}");
+    store
+}
+
+/// A distinct valid exemplar of screwdriver/tool_use: a shipped one moved by `k` × 0.1 mm.
+fn variant(store: &dyn StateStore, k: usize) -> Exemplar {
+    let id = store.exemplar_ids("screwdriver", "tool_use").unwrap()[0].clone();
+    let mut exemplar = store.exemplar("screwdriver", "tool_use", &id).unwrap();
+    for p in &mut exemplar.grasp_points {
+        p.x += k as f64 * 1e-4;
+    }
+    exemplar.id = String::new();
+    exemplar.with_id()
+}
+
+fn outcome(id: &str, at: f64) -> OutcomeRecord {
+    OutcomeRecord {
+        id: id.into(),
+        key: OutcomeKey {
+            class: "cup".into(),
+            task: "pour".into(),
+            model_id: "cup/pour".into(),
+            model_version: 3,
+        },
+        plan_id: "p1".into(),
+        grasp_rank: 1,
+        score: 0.7,
+        predicted_success: 0.6,
+        held: true,
+        task_met: false,
+        synthetic: false,
+        note: "suite".into(),
+        reported_unix_s: at,
+        contacts_m: vec![[0.1, 0.2, 0.3]],
+        keypoints_m: Default::default(),
+    }
+}
+
+fn empty_store_has_nothing(make: &mut MakeStore) {
+    let store = make();
+    assert!(store.classes().unwrap().is_empty());
+    assert!(store.exemplar_ids("cup", "pour").unwrap().is_empty());
+    assert_eq!(store.model_json("cup", "pour").unwrap(), None);
+    assert!(store.model_versions().unwrap().is_empty());
+    assert!(matches!(
+        store.exemplar("cup", "pour", "ex-0000000000000000"),
+        Err(StoreError::NotFound { .. })
+    ));
+}
+
+fn seeding_copies_everything_and_is_idempotent(make: &mut MakeStore) {
+    let store = seeded(make);
+    let from = shipped();
+    assert_eq!(store.classes().unwrap(), from.classes().unwrap());
+    assert_eq!(
+        store.model_versions().unwrap(),
+        StateStore::model_versions(&from).unwrap()
+    );
+    for (class, task) in store.model_versions().unwrap().keys() {
+        assert_eq!(
+            store.model_json(class, task).unwrap(),
+            from.model_json(class, task).unwrap(),
+            "{class}/{task}: the model text is kept byte for byte"
+        );
+        assert_eq!(
+            store.exemplar_ids(class, task).unwrap(),
+            StateStore::exemplar_ids(&from, class, task).unwrap()
+        );
+    }
+    let again = copy_state(&from, &*store, false).unwrap();
+    assert_eq!((again.classes, again.models), (0, 0), "{again:?}");
+    assert!(again.models_unchanged >= 9);
+}
+
+fn an_upload_commits_exemplar_and_version_together(make: &mut MakeStore) {
+    let store = seeded(make);
+    let mut registry = ModelRegistry::load(&*store).unwrap();
+    let before = registry.models()[&("screwdriver".into(), "tool_use".into())].version;
+    let exemplar = variant(&*store, 3);
+    let added = registry.add_exemplar(&*store, exemplar.clone()).unwrap();
+    assert_eq!(added.model.version, before + 1);
+    let ids = store.exemplar_ids("screwdriver", "tool_use").unwrap();
+    assert!(ids.contains(&added.exemplar_id));
+    assert_eq!(added.model.exemplar_ids, ids);
+    let back = store
+        .exemplar("screwdriver", "tool_use", &added.exemplar_id)
+        .unwrap();
+    // JSON keeps every float to the last bit or one ulp off: compare to 1 nm.
+    assert_eq!(back.grasp_points.len(), exemplar.grasp_points.len());
+    let worst_m = back
+        .grasp_points
+        .iter()
+        .zip(&exemplar.grasp_points)
+        .map(|(a, b)| (a - b).norm())
+        .fold(0.0, f64::max);
+    assert!(worst_m < 1e-9, "stored exemplar moved by {worst_m} m");
+    assert_eq!(
+        back.keypoints.keys().collect::<Vec<_>>(),
+        exemplar.keypoints.keys().collect::<Vec<_>>()
+    );
+    assert_eq!(
+        store.model_json("screwdriver", "tool_use").unwrap(),
+        Some(model_text(&added.model).unwrap())
+    );
+    assert_eq!(
+        store.model_versions().unwrap()[&("screwdriver".into(), "tool_use".into())],
+        before + 1
+    );
+    // Another reader of the same store sees the same state.
+    let reloaded = ModelRegistry::load(&*store).unwrap();
+    assert_eq!(
+        reloaded.models()[&("screwdriver".into(), "tool_use".into())].version,
+        before + 1
+    );
+    let model = registry
+        .delete_exemplar(&*store, &added.exemplar_id)
+        .unwrap();
+    assert_eq!(model.version, before + 2);
+    assert!(!store
+        .exemplar_ids("screwdriver", "tool_use")
+        .unwrap()
+        .contains(&added.exemplar_id));
+}
+
+fn a_stale_writer_is_refused_by_a_shared_store(make: &mut MakeStore) {
+    let store = seeded(make);
+    let mut first = ModelRegistry::load(&*store).unwrap();
+    let mut second = ModelRegistry::load(&*store).unwrap();
+    first.add_exemplar(&*store, variant(&*store, 5)).unwrap();
+    let late = second.add_exemplar(&*store, variant(&*store, 6));
+    if store.is_shared() {
+        assert!(
+            matches!(
+                late,
+                Err(keygrasp::task_model::TaskModelError::Store(
+                    StoreError::Conflict(_)
+                ))
+            ),
+            "{late:?}"
+        );
+        // Nothing of the refused upload was stored.
+        assert!(!store
+            .exemplar_ids("screwdriver", "tool_use")
+            .unwrap()
+            .contains(&variant(&*store, 6).id));
+    } else {
+        // One writer per directory: the last write wins, as it always has.
+        assert!(late.is_ok(), "{late:?}");
+    }
+}
+
+fn a_refused_commit_changes_nothing(make: &mut MakeStore) {
+    let store = seeded(make);
+    let key = ("cup".to_string(), "pour".to_string());
+    let text = store.model_json("cup", "pour").unwrap();
+    // Removing an exemplar that is not stored fails, and the model stays as it was.
+    let mut model: keygrasp::task_model::TaskModel =
+        serde_json::from_slice(text.as_deref().unwrap()).unwrap();
+    model.version += 1;
+    let refused = store.commit_model(ExemplarChange::Remove("ex-00000000deadbeef"), &model);
+    assert!(
+        matches!(refused, Err(StoreError::NotFound { .. })),
+        "{refused:?}"
+    );
+    if store.is_shared() {
+        assert_eq!(store.model_json("cup", "pour").unwrap(), text);
+        assert_eq!(
+            store.model_versions().unwrap()[&key],
+            model.version - 1,
+            "a failed transaction leaves the version"
+        );
+    }
+}
+
+fn names_that_escape_are_refused(make: &mut MakeStore) {
+    let store = make();
+    for bad in ["../etc", "Cup", "a/b", ""] {
+        assert!(
+            matches!(
+                store.exemplar_ids(bad, "pour"),
+                Err(StoreError::BadName { .. })
+            ),
+            "{bad:?}"
+        );
+    }
+}
+
+fn outcomes_are_kept_in_order_and_once(make: &mut MakeStore) {
+    let store = make();
+    store.append_outcome(&outcome("b2", 20.0)).unwrap();
+    store.append_outcome(&outcome("a1", 10.0)).unwrap();
+    let got = store.outcomes().unwrap();
+    assert_eq!(
+        got.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
+        ["a1", "b2"]
+    );
+    assert_eq!(got[0], outcome("a1", 10.0));
+    assert!(matches!(
+        store.append_outcome(&outcome("a1", 11.0)),
+        Err(StoreError::Conflict(_))
+    ));
+    assert_eq!(store.outcomes().unwrap().len(), 2);
+}
+
+const SUITE: &[(&str, fn(&mut MakeStore))] = &[
+    ("empty_store_has_nothing", empty_store_has_nothing),
+    (
+        "seeding_copies_everything_and_is_idempotent",
+        seeding_copies_everything_and_is_idempotent,
+    ),
+    (
+        "an_upload_commits_exemplar_and_version_together",
+        an_upload_commits_exemplar_and_version_together,
+    ),
+    (
+        "a_stale_writer_is_refused_by_a_shared_store",
+        a_stale_writer_is_refused_by_a_shared_store,
+    ),
+    (
+        "a_refused_commit_changes_nothing",
+        a_refused_commit_changes_nothing,
+    ),
+    (
+        "names_that_escape_are_refused",
+        names_that_escape_are_refused,
+    ),
+    (
+        "outcomes_are_kept_in_order_and_once",
+        outcomes_are_kept_in_order_and_once,
+    ),
+];
+
+#[test]
+fn directory_backend_passes_the_suite() {
+    for (name, case) in SUITE {
+        let dirs: std::cell::RefCell<Vec<tempfile::TempDir>> = Default::default();
+        let mut make = || -> Arc<dyn StateStore> {
+            let dir = tempfile::tempdir().unwrap();
+            let store = ModelStore::create(&dir.path().join("models"))
+                .unwrap()
+                .with_outcomes_dir(&dir.path().join("outcomes"));
+            dirs.borrow_mut().push(dir);
+            Arc::new(store)
+        };
+        println!("dir: {name}");
+        case(&mut make);
+    }
+}
+
+#[test]
+fn postgres_backend_passes_the_suite() {
+    let cluster = pg_common::PgCluster::start();
+    for (i, (name, case)) in SUITE.iter().enumerate() {
+        let mut n = 0;
+        let mut make = || -> Arc<dyn StateStore> {
+            n += 1;
+            let url = cluster.create_database(&format!("suite_{i}_{n}"));
+            Arc::new(keygrasp::store::PgStore::open_url(&url).unwrap())
+        };
+        println!("postgres: {name}");
+        case(&mut make);
+    }
+    migrations_are_recorded_once_and_passwords_come_apart(&cluster);
+}
+
+fn migrations_are_recorded_once_and_passwords_come_apart(cluster: &pg_common::PgCluster) {
+    let url = cluster.create_database("migrations");
+    let first = keygrasp::store::PgStore::open_url(&url).unwrap();
+    assert_eq!(first.schema_version().unwrap(), 1);
+    drop(first);
+    // A second open (another replica) applies nothing again.
+    let pw = tempfile::NamedTempFile::new().unwrap();
+    std::fs::write(pw.path(), format!("{}\n", pg_common::PASSWORD)).unwrap();
+    let config = keygrasp::store::PgConfig::from_url(&cluster.url_without_password("migrations"))
+        .unwrap()
+        .with_password_file(pw.path())
+        .unwrap();
+    let shown = format!("{config:?} {}", config.location());
+    assert!(!shown.contains(pg_common::PASSWORD), "{shown}");
+    let second = keygrasp::store::PgStore::open(config).unwrap();
+    assert_eq!(second.schema_version().unwrap(), 1);
+    assert_eq!(
+        cluster.psql("migrations", "SELECT count(*) FROM keygrasp_schema_version"),
+        "1"
+    );
+    // A wrong password is refused, and the error does not carry it.
+    let wrong = format!(
+        "postgres://{}:not-the-password@127.0.0.1:{}/migrations",
+        pg_common::USER,
+        cluster.port
+    );
+    let err = keygrasp::store::PgStore::open_url(&wrong).unwrap_err();
+    assert!(matches!(err, StoreError::Database { .. }), "{err}");
+    assert!(!err.to_string().contains("not-the-password"), "{err}");
+}
