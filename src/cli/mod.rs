@@ -8,6 +8,7 @@ mod reconstruct;
 mod render_scene;
 mod score;
 mod serve;
+mod store;
 mod train;
 
 use clap::{Parser, Subcommand};
@@ -32,6 +33,8 @@ enum Command {
     Reconstruct(reconstruct::Args),
     /// Fuse, triangulate keypoints and score the surface with a task model (heatmap).
     Score(score::Args),
+    /// Copy classes, exemplars and models between a models/ directory and a database.
+    Store(store::Args),
     /// Refit task models from the stored exemplars.
     Train(train::Args),
     /// Regenerate the shipped exemplars and task models from procedural training instances.
@@ -50,6 +53,7 @@ pub fn run(cli: Cli) -> anyhow::Result<()> {
         Command::RenderScene(args) => render_scene::run(args),
         Command::Reconstruct(args) => reconstruct::run(args),
         Command::Score(args) => score::run(args),
+        Command::Store(args) => store::run(args),
         Command::Train(args) => train::run(args),
         Command::MakeDefaults(args) => make_defaults::run(args),
         Command::Plan(args) => plan::run(args),

@@ -21,6 +21,11 @@ pub struct Args {
     /// Model store directory [default models].
     #[arg(long, env = "KEYGRASP_MODELS_DIR")]
     pub models: Option<PathBuf>,
+    /// Run-time state store: `dir:<path>` or `postgres://user@host:port/db` [default
+    /// `dir:` + the models directory]. The database password comes from
+    /// KEYGRASP_DB_PASSWORD or the file KEYGRASP_DB_PASSWORD_FILE names, not from here.
+    #[arg(long, env = "KEYGRASP_STORE", hide_env_values = true)]
+    pub store: Option<String>,
     /// Durable outcome store directory [default outcomes].
     #[arg(long, env = "KEYGRASP_OUTCOMES_DIR")]
     pub outcomes: Option<PathBuf>,
@@ -50,6 +55,9 @@ impl Args {
         }
         if let Some(models) = &self.models {
             config.models_dir = models.clone();
+        }
+        if let Some(store) = &self.store {
+            config.store = Some(service::config::StoreSetting(store.clone()));
         }
         if let Some(outcomes) = &self.outcomes {
             config.outcomes_dir = outcomes.clone();

@@ -55,8 +55,19 @@ impl Spawned {
     /// [`Spawned::start`] with the durable outcome store in `outcomes_dir` (a restart on
     /// the same directory finds the outcomes of the previous process).
     pub fn start_with_outcomes(models_dir: &Path, outcomes_dir: &Path, log_path: &Path) -> Spawned {
+        Self::start_with_env(models_dir, outcomes_dir, log_path, &[])
+    }
+
+    /// [`Spawned::start_with_outcomes`] with more environment variables (`KEYGRASP_STORE`).
+    pub fn start_with_env(
+        models_dir: &Path,
+        outcomes_dir: &Path,
+        log_path: &Path,
+        env: &[(&str, &str)],
+    ) -> Spawned {
         let mut child = Command::new(env!("CARGO_BIN_EXE_keygrasp"))
             .arg("serve")
+            .envs(env.iter().copied())
             .env_remove("KEYGRASP_CONFIG")
             .env("KEYGRASP_GRPC_ADDR", "127.0.0.1:0")
             .env("KEYGRASP_HTTP_ADDR", "127.0.0.1:0")
