@@ -227,7 +227,10 @@ fn outcomes_are_kept_in_order_and_once(make: &mut MakeStore) {
     assert_eq!(store.outcomes().unwrap().len(), 2);
 }
 
-const SUITE: &[(&str, fn(&mut MakeStore))] = &[
+/// One case of the suite: its name and the function that runs it on a store factory.
+type Case = (&'static str, fn(&mut MakeStore));
+
+const SUITE: &[Case] = &[
     ("empty_store_has_nothing", empty_store_has_nothing),
     (
         "seeding_copies_everything_and_is_idempotent",

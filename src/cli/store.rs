@@ -42,7 +42,7 @@ enum Command {
 }
 
 fn directory(
-    path: &PathBuf,
+    path: &std::path::Path,
     outcomes: &Option<PathBuf>,
     create: bool,
 ) -> anyhow::Result<ModelStore> {
