@@ -19,17 +19,26 @@ const TASK: &str = "tool_use";
 const DEADLINE: Duration = Duration::from_secs(90);
 
 fn import(url: &str) -> String {
+    store_command(&[
+        "import",
+        "--from",
+        &shipped_models().display().to_string(),
+        "--to",
+        url,
+    ])
+}
+
+fn store_command(args: &[&str]) -> String {
     let output = std::process::Command::new(env!("CARGO_BIN_EXE_keygrasp"))
-        .args(["store", "import", "--from"])
-        .arg(shipped_models())
-        .args(["--to", url])
+        .arg("store")
+        .args(args)
         .env_remove("KEYGRASP_STORE")
         .output()
         .expect("run keygrasp store import");
     let stdout = String::from_utf8_lossy(&output.stdout).to_string();
     assert!(
         output.status.success(),
-        "import failed: {stdout}\n{}",
+        "store {args:?} failed: {stdout}\n{}",
         String::from_utf8_lossy(&output.stderr)
     );
     assert!(
