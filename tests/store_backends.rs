@@ -5,8 +5,8 @@
 mod pg_common;
 
 use keygrasp::outcomes::{OutcomeKey, OutcomeRecord};
-use keygrasp::store::{copy_state, model_text, ExemplarChange, ModelStore, StateStore, StoreError};
-use keygrasp::task_model::{Exemplar, ModelRegistry};
+use keygrasp::store::{copy_state, ExemplarChange, ModelDoc, ModelStore, StateStore, StoreError};
+use keygrasp::task_model::{model_text, read_exemplar, Exemplar, ModelRegistry};
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -30,7 +30,7 @@ fn seeded(make: &mut MakeStore) -> Arc<dyn StateStore> {
 /// A distinct valid exemplar of screwdriver/tool_use: a shipped one moved by `k` × 0.1 mm.
 fn variant(store: &dyn StateStore, k: usize) -> Exemplar {
     let id = store.exemplar_ids("screwdriver", "tool_use").unwrap()[0].clone();
-    let mut exemplar = store.exemplar("screwdriver", "tool_use", &id).unwrap();
+    let mut exemplar = read_exemplar(store, "screwdriver", "tool_use", &id).unwrap();
     for p in &mut exemplar.grasp_points {
         p.x += k as f64 * 1e-4;
     }
@@ -68,7 +68,7 @@ fn empty_store_has_nothing(make: &mut MakeStore) {
     assert_eq!(store.model_json("cup", "pour").unwrap(), None);
     assert!(store.model_versions().unwrap().is_empty());
     assert!(matches!(
-        store.exemplar("cup", "pour", "ex-0000000000000000"),
+        store.exemplar_json("cup", "pour", "ex-0000000000000000"),
         Err(StoreError::NotFound { .. })
     ));
 }
@@ -107,9 +107,7 @@ fn an_upload_commits_exemplar_and_version_together(make: &mut MakeStore) {
     let ids = store.exemplar_ids("screwdriver", "tool_use").unwrap();
     assert!(ids.contains(&added.exemplar_id));
     assert_eq!(added.model.exemplar_ids, ids);
-    let back = store
-        .exemplar("screwdriver", "tool_use", &added.exemplar_id)
-        .unwrap();
+    let back = read_exemplar(&*store, "screwdriver", "tool_use", &added.exemplar_id).unwrap();
     // JSON keeps every float to the last bit or one ulp off: compare to 1 nm.
     assert_eq!(back.grasp_points.len(), exemplar.grasp_points.len());
     let worst_m = back
@@ -182,7 +180,14 @@ fn a_refused_commit_changes_nothing(make: &mut MakeStore) {
     let mut model: keygrasp::task_model::TaskModel =
         serde_json::from_slice(text.as_deref().unwrap()).unwrap();
     model.version += 1;
-    let refused = store.commit_model(ExemplarChange::Remove("ex-00000000deadbeef"), &model);
+    let text_next = model_text(&model).unwrap();
+    let doc = ModelDoc {
+        class: "cup",
+        task: "pour",
+        version: model.version,
+        text: &text_next,
+    };
+    let refused = store.commit_model(ExemplarChange::Remove("ex-00000000deadbeef"), doc);
     assert!(
         matches!(refused, Err(StoreError::NotFound { .. })),
         "{refused:?}"
@@ -212,16 +217,20 @@ fn names_that_escape_are_refused(make: &mut MakeStore) {
 
 fn outcomes_are_kept_in_order_and_once(make: &mut MakeStore) {
     let store = make();
-    store.append_outcome(&outcome("b2", 20.0)).unwrap();
-    store.append_outcome(&outcome("a1", 10.0)).unwrap();
+    let doc = |id: &str, at: f64| outcome(id, at).to_doc().unwrap();
+    store.append_outcome(&doc("b2", 20.0)).unwrap();
+    store.append_outcome(&doc("a1", 10.0)).unwrap();
     let got = store.outcomes().unwrap();
     assert_eq!(
         got.iter().map(|r| r.id.as_str()).collect::<Vec<_>>(),
         ["a1", "b2"]
     );
-    assert_eq!(got[0], outcome("a1", 10.0));
+    assert_eq!(
+        OutcomeRecord::from_doc(&got[0]).unwrap(),
+        outcome("a1", 10.0)
+    );
     assert!(matches!(
-        store.append_outcome(&outcome("a1", 11.0)),
+        store.append_outcome(&doc("a1", 11.0)),
         Err(StoreError::Conflict(_))
     ));
     assert_eq!(store.outcomes().unwrap().len(), 2);

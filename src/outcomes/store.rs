@@ -65,6 +65,24 @@ pub struct OutcomeRecord {
 }
 
 impl OutcomeRecord {
+    /// The record as a state store keeps it (pretty JSON, as the directory writes it).
+    pub fn to_doc(&self) -> Result<crate::store::OutcomeDoc, OutcomeError> {
+        let mut text = serde_json::to_vec_pretty(self)
+            .map_err(|e| OutcomeError::Invalid(format!("outcome {}: {e}", self.id)))?;
+        text.push(b'\n');
+        Ok(crate::store::OutcomeDoc {
+            id: self.id.clone(),
+            reported_unix_s: self.reported_unix_s,
+            text,
+        })
+    }
+
+    /// A record read back from a state store.
+    pub fn from_doc(doc: &crate::store::OutcomeDoc) -> Result<Self, OutcomeError> {
+        serde_json::from_slice(&doc.text)
+            .map_err(|e| OutcomeError::Invalid(format!("stored outcome {}: {e}", doc.id)))
+    }
+
     /// Held and task met: the event whose probability is calibrated.
     pub fn success(&self) -> bool {
         self.held && self.task_met

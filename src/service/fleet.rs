@@ -151,7 +151,7 @@ fn follow(weak: &Weak<App>, database: &Arc<PgStore>) {
             Ok(swapped) => {
                 metrics::store_call("catch_up", started.elapsed());
                 for (model, version) in swapped {
-                    metrics::model_reloaded(&model, version);
+                    metrics::model_reloaded(&model);
                     tracing::info!(%model, version, "model reloaded from the database");
                 }
             }

@@ -14,7 +14,7 @@
 //! `sessions_expired_total`, `frames_fused_total`, `plans_total{mode,model}`,
 //! `retrains_total{model,result}`, `retrain_duration_seconds{model}`,
 //! `outcomes_total{model,held,task_met,synthetic}`, `store_duration_seconds{op}`,
-//! `store_events_total{event}`, `store_online`, `models_reloaded_total{model}`.
+//! `store_events_total{event}`, `store_offline`, `models_reloaded_total{model}`.
 
 use metrics::Unit;
 use metrics_exporter_prometheus::{PrometheusBuilder, PrometheusHandle};
@@ -196,11 +196,11 @@ const FAMILIES: [Family; 18] = [
                lost (count).",
     },
     Family {
-        name: "keygrasp_store_online",
+        name: "keygrasp_store_offline",
         kind: Kind::Gauge,
         unit: Unit::Count,
-        help: "1 while the store is reachable (always 1 for a directory), 0 while a database \
-               is lost and the replica serves its last models read-only (count).",
+        help: "1 while the database is lost (or not reached yet) and the replica serves its \
+               last models read-only, 0 while the store is reachable (count).",
     },
     Family {
         name: "keygrasp_models_reloaded_total",
@@ -266,7 +266,7 @@ fn describe_and_register() {
     for event in ["connected", "changed", "lost"] {
         let _ = metrics::counter!("keygrasp_store_events_total", "event" => event);
     }
-    metrics::gauge!("keygrasp_store_online").set(1.0);
+    metrics::gauge!("keygrasp_store_offline").set(0.0);
 }
 
 /// Records one timed store call.
@@ -287,12 +287,11 @@ pub fn store_event(event: &crate::store::StoreEvent) {
 
 /// Whether the store is reachable.
 pub fn store_online(online: bool) {
-    metrics::gauge!("keygrasp_store_online").set(if online { 1.0 } else { 0.0 });
+    metrics::gauge!("keygrasp_store_offline").set(if online { 0.0 } else { 1.0 });
 }
 
 /// Counts a model version swapped in from another replica.
-pub fn model_reloaded(model: &str, version: u64) {
-    let _ = version;
+pub fn model_reloaded(model: &str) {
     metrics::counter!("keygrasp_models_reloaded_total", "model" => model.to_string()).increment(1);
 }
 
@@ -322,6 +321,7 @@ pub fn register_models(models: &[(String, u64)]) {
         }
         let _ =
             metrics::histogram!("keygrasp_retrain_duration_seconds", "model" => model_id.clone());
+        let _ = metrics::counter!("keygrasp_models_reloaded_total", "model" => model_id.clone());
         let label = format!("{model_id}@{version}");
         for kind in ["reported", "success", "synthetic"] {
             let _ = metrics::gauge!("keygrasp_stored_outcomes", "model" => label.clone(), "kind" => kind);

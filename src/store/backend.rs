@@ -3,6 +3,11 @@
 //! `models/` directory ([`ModelStore`](super::ModelStore), the default) and PostgreSQL
 //! ([`PgStore`](super::PgStore)). Grippers and the arm stay files shipped with the binary.
 //!
+//! The trait speaks documents: the JSON text of an exemplar, a model or an outcome, as the
+//! directory stores it byte for byte, with the few fields a backend indexes (class, task,
+//! id, version). The typed layer is the registry's (`task_model`) and the outcome store's,
+//! which keeps this module free of them.
+//!
 //! The trait is synchronous, as the registry that drives it is: retraining runs on blocking
 //! threads, never on the async runtime. The one write that matters for consistency is
 //! [`StateStore::commit_model`]: a model's new version together with the exemplar change
@@ -12,9 +17,53 @@
 
 use super::StoreError;
 use crate::keypoints::ClassDef;
-use crate::outcomes::OutcomeRecord;
-use crate::task_model::{Exemplar, TaskModel};
 use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+/// Relative path of a model file in the directory layout.
+pub fn model_path(class: &str, task: &str) -> PathBuf {
+    Path::new("task_models")
+        .join(class)
+        .join(format!("{task}.json"))
+}
+
+/// Relative directory of a (class, task)'s exemplars in the directory layout.
+pub fn exemplar_dir(class: &str, task: &str) -> PathBuf {
+    Path::new("exemplars").join(class).join(task)
+}
+
+/// A model as stored: its key, its version and its exact JSON text.
+#[derive(Debug, Clone, Copy)]
+pub struct ModelDoc<'a> {
+    /// Object class.
+    pub class: &'a str,
+    /// Task.
+    pub task: &'a str,
+    /// The version the text holds.
+    pub version: u64,
+    /// The JSON text (pretty, newline-terminated when the service wrote it).
+    pub text: &'a [u8],
+}
+
+/// An exemplar as stored: its id and its exact JSON text (class and task are the model's).
+#[derive(Debug, Clone, Copy)]
+pub struct ExemplarDoc<'a> {
+    /// Content-derived id.
+    pub id: &'a str,
+    /// The JSON text.
+    pub text: &'a [u8],
+}
+
+/// An outcome record as stored.
+#[derive(Debug, Clone, PartialEq)]
+pub struct OutcomeDoc {
+    /// Its id (the file name in the directory layout).
+    pub id: String,
+    /// When it was reported, seconds since the Unix epoch (the listing's order).
+    pub reported_unix_s: f64,
+    /// The JSON text.
+    pub text: Vec<u8>,
+}
 
 /// The change of a (class, task)'s exemplar set that a new model version goes with.
 #[derive(Debug, Clone, Copy)]
@@ -22,7 +71,7 @@ pub enum ExemplarChange<'a> {
     /// The model was refitted from the stored exemplars (reconciliation, retraining).
     None,
     /// The exemplar is stored with the model.
-    Add(&'a Exemplar),
+    Add(ExemplarDoc<'a>),
     /// The exemplar with this id is removed with the model.
     Remove(&'a str),
 }
@@ -50,8 +99,8 @@ pub trait StateStore: Send + Sync + std::fmt::Debug {
     /// Ids of the stored exemplars of (class, task), sorted; none is not an error.
     fn exemplar_ids(&self, class: &str, task: &str) -> Result<Vec<String>, StoreError>;
 
-    /// One stored exemplar; [`StoreError::NotFound`] if it is not stored.
-    fn exemplar(&self, class: &str, task: &str, id: &str) -> Result<Exemplar, StoreError>;
+    /// The JSON text of one stored exemplar; [`StoreError::NotFound`] if it is not stored.
+    fn exemplar_json(&self, class: &str, task: &str, id: &str) -> Result<Vec<u8>, StoreError>;
 
     /// The stored model of (class, task) as its exact JSON text (what the directory holds
     /// byte for byte), `None` if it has none. Refits compare against this text.
@@ -61,56 +110,55 @@ pub trait StateStore: Send + Sync + std::fmt::Debug {
     /// backend has transactions. A backend shared by several writers refuses (with
     /// [`StoreError::Conflict`]) a model whose version is not one more than the stored
     /// one's, so two replicas cannot both publish the same version.
-    fn commit_model(&self, change: ExemplarChange<'_>, model: &TaskModel)
-        -> Result<(), StoreError>;
+    fn commit_model(
+        &self,
+        change: ExemplarChange<'_>,
+        model: ModelDoc<'_>,
+    ) -> Result<(), StoreError>;
 
-    /// Makes (class, task)'s stored model exactly `text` (the JSON of `model`, kept byte for
-    /// byte) and its exemplar set exactly `exemplars` (seeding, export), unless the same
-    /// text and exemplar set are already stored: returns whether anything changed. A newer
-    /// stored version is a conflict.
+    /// Makes (class, task)'s stored model exactly `model` and its exemplar set exactly
+    /// `exemplars` (seeding, export), unless the same text and exemplar set are already
+    /// stored: returns whether anything changed. A newer stored version is a conflict.
     fn put_model_set(
         &self,
-        model: &TaskModel,
-        text: &[u8],
-        exemplars: &[Exemplar],
+        model: ModelDoc<'_>,
+        exemplars: &[ExemplarDoc<'_>],
     ) -> Result<bool, StoreError>;
 
     /// Versions of every stored model: how a replica tells what it lacks.
     fn model_versions(&self) -> Result<ModelVersions, StoreError>;
 
     /// Every stored outcome, oldest first.
-    fn outcomes(&self) -> Result<Vec<OutcomeRecord>, StoreError>;
+    fn outcomes(&self) -> Result<Vec<OutcomeDoc>, StoreError>;
 
     /// Stores one outcome durably; storing the same id twice is a conflict.
-    fn append_outcome(&self, record: &OutcomeRecord) -> Result<(), StoreError>;
+    fn append_outcome(&self, outcome: &OutcomeDoc) -> Result<(), StoreError>;
 }
 
-/// The text a model is stored as: pretty JSON and a newline, as the directory writes it.
-pub fn model_text(model: &TaskModel) -> Result<Vec<u8>, StoreError> {
-    let mut text = serde_json::to_vec_pretty(model).map_err(|e| StoreError::Serialise {
-        path: crate::task_model::model_path(&model.class, &model.task),
-        message: e.to_string(),
-    })?;
-    text.push(b'\n');
-    Ok(text)
+/// The fields of a stored model the store itself reads.
+#[derive(serde::Deserialize)]
+struct ModelHeader {
+    class: String,
+    task: String,
+    version: u64,
 }
 
-/// Parses a stored model and checks it is the (class, task) it is stored under.
-pub fn parse_model(
-    where_: &std::path::Path,
+/// The version of a stored model's text, checking it is the (class, task) it is stored under.
+pub fn model_version_of(
+    at: &Path,
     class: &str,
     task: &str,
     text: &[u8],
-) -> Result<TaskModel, StoreError> {
-    let model: TaskModel = super::model_store::parse_json(where_, text)?;
-    if model.class != class || model.task != task {
+) -> Result<u64, StoreError> {
+    let header: ModelHeader = super::model_store::parse_json(at, text)?;
+    if header.class != class || header.task != task {
         return Err(StoreError::Invalid {
-            path: where_.to_path_buf(),
+            path: at.to_path_buf(),
             why: format!(
-                "stored as {class}/{task} but is the model of {}",
-                model.id()
+                "stored as {class}/{task} but is the model of {}/{}",
+                header.class, header.task
             ),
         });
     }
-    Ok(model)
+    Ok(header.version)
 }

@@ -2,8 +2,7 @@
 //! directory into an empty database) and `export` (back out). Idempotent: a second copy finds
 //! every class, model version and outcome already there and changes nothing.
 
-use super::{StateStore, StoreError};
-use crate::task_model::{model_path, TaskModel};
+use super::{model_path, model_version_of, ExemplarDoc, ModelDoc, StateStore, StoreError};
 
 /// What a copy did.
 #[derive(Debug, Clone, Default, PartialEq, Eq)]
@@ -40,13 +39,24 @@ pub fn copy_state(
                 continue;
             };
             let at = std::path::Path::new(&from.location()).join(model_path(name, task));
-            let model: TaskModel = super::parse_model(&at, name, task, &text)?;
-            let exemplars = from
-                .exemplar_ids(name, task)?
+            let version = model_version_of(&at, name, task, &text)?;
+            let ids = from.exemplar_ids(name, task)?;
+            let texts = ids
                 .iter()
-                .map(|id| from.exemplar(name, task, id))
+                .map(|id| from.exemplar_json(name, task, id))
                 .collect::<Result<Vec<_>, _>>()?;
-            if to.put_model_set(&model, &text, &exemplars)? {
+            let exemplars: Vec<ExemplarDoc> = ids
+                .iter()
+                .zip(&texts)
+                .map(|(id, text)| ExemplarDoc { id, text })
+                .collect();
+            let model = ModelDoc {
+                class: name,
+                task,
+                version,
+                text: &text,
+            };
+            if to.put_model_set(model, &exemplars)? {
                 report.models += 1;
             } else {
                 report.models_unchanged += 1;

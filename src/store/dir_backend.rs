@@ -1,13 +1,14 @@
 //! The directory backend: [`StateStore`] over the JSON files of a [`ModelStore`], with the
 //! layout and atomic-write discipline the store has always had.
 
-use super::backend::{parse_model, ExemplarChange, ModelVersions, StateStore};
-use super::{validate_name, ModelStore, StoreError};
+use super::backend::{
+    exemplar_dir, model_path, model_version_of, ExemplarChange, ExemplarDoc, ModelDoc,
+    ModelVersions, OutcomeDoc, StateStore,
+};
+use super::{validate_name, write_atomic, ModelStore, StoreError};
 use crate::keypoints::ClassDef;
-use crate::outcomes::OutcomeRecord;
-use crate::task_model::{exemplar_dir, model_path, Exemplar, TaskModel};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 impl ModelStore {
     fn exemplar_rel(class: &str, task: &str, id: &str) -> Result<PathBuf, StoreError> {
@@ -55,19 +56,19 @@ impl StateStore for ModelStore {
         Ok(ids)
     }
 
-    fn exemplar(&self, class: &str, task: &str, id: &str) -> Result<Exemplar, StoreError> {
-        let rel = Self::exemplar_rel(class, task, id)?;
-        let exemplar: Exemplar = self.read_json(&rel)?;
-        if exemplar.class != class || exemplar.task != task {
-            return Err(StoreError::Invalid {
-                path: self.root().join(&rel),
-                why: format!(
-                    "stored under {class}/{task} but is an exemplar of {}/{}",
-                    exemplar.class, exemplar.task
-                ),
-            });
-        }
-        Ok(exemplar)
+    fn exemplar_json(&self, class: &str, task: &str, id: &str) -> Result<Vec<u8>, StoreError> {
+        let path = self.path(&Self::exemplar_rel(class, task, id)?)?;
+        std::fs::read(&path).map_err(|source| {
+            if source.kind() == std::io::ErrorKind::NotFound {
+                StoreError::NotFound { path: path.clone() }
+            } else {
+                StoreError::Io {
+                    path: path.clone(),
+                    action: "read",
+                    source,
+                }
+            }
+        })
     }
 
     fn model_json(&self, class: &str, task: &str) -> Result<Option<Vec<u8>>, StoreError> {
@@ -88,60 +89,57 @@ impl StateStore for ModelStore {
     fn commit_model(
         &self,
         change: ExemplarChange<'_>,
-        model: &TaskModel,
+        model: ModelDoc<'_>,
     ) -> Result<(), StoreError> {
-        validate_name(&model.class)?;
-        validate_name(&model.task)?;
+        validate_name(model.class)?;
+        validate_name(model.task)?;
         // Exemplar first, model second: a crash between them leaves a model that lags its
         // exemplar files, which the registry refits at the next start.
         match change {
             ExemplarChange::None => {}
             ExemplarChange::Add(exemplar) => {
-                let rel = Self::exemplar_rel(&exemplar.class, &exemplar.task, &exemplar.id)?;
-                self.write_json(&rel, exemplar)?;
+                let rel = Self::exemplar_rel(model.class, model.task, exemplar.id)?;
+                self.write_bytes(&rel, exemplar.text)?;
             }
             ExemplarChange::Remove(id) => {
-                self.remove(&Self::exemplar_rel(&model.class, &model.task, id)?)?;
+                self.remove(&Self::exemplar_rel(model.class, model.task, id)?)?;
             }
         }
-        self.write_json(&model_path(&model.class, &model.task), model)
+        self.write_bytes(&model_path(model.class, model.task), model.text)
     }
 
     fn put_model_set(
         &self,
-        model: &TaskModel,
-        text: &[u8],
-        exemplars: &[Exemplar],
+        model: ModelDoc<'_>,
+        exemplars: &[ExemplarDoc<'_>],
     ) -> Result<bool, StoreError> {
-        validate_name(&model.class)?;
-        validate_name(&model.task)?;
-        let stored = self.model_json(&model.class, &model.task)?;
-        let mut wanted: Vec<&str> = exemplars.iter().map(|e| e.id.as_str()).collect();
+        validate_name(model.class)?;
+        validate_name(model.task)?;
+        let stored = self.model_json(model.class, model.task)?;
+        let mut wanted: Vec<&str> = exemplars.iter().map(|e| e.id).collect();
         wanted.sort_unstable();
-        let present = self.exemplar_ids(&model.class, &model.task)?;
-        if stored.as_deref() == Some(text) && present == wanted {
+        let present = self.exemplar_ids(model.class, model.task)?;
+        if stored.as_deref() == Some(model.text) && present == wanted {
             return Ok(false);
         }
         if let Some(stored) = &stored {
-            let rel = model_path(&model.class, &model.task);
-            let old = parse_model(&self.root().join(rel), &model.class, &model.task, stored)?;
-            if old.version > model.version {
+            let at = self.root().join(model_path(model.class, model.task));
+            let old = model_version_of(&at, model.class, model.task, stored)?;
+            if old > model.version {
                 return Err(StoreError::Conflict(format!(
-                    "model {} is at version {} here, newer than the {} given",
-                    old.id(),
-                    old.version,
-                    model.version
+                    "model {}/{} is at version {old} here, newer than the {} given",
+                    model.class, model.task, model.version
                 )));
             }
         }
         for exemplar in exemplars {
-            let rel = Self::exemplar_rel(&model.class, &model.task, &exemplar.id)?;
-            self.write_json(&rel, exemplar)?;
+            let rel = Self::exemplar_rel(model.class, model.task, exemplar.id)?;
+            self.write_bytes(&rel, exemplar.text)?;
         }
         for id in present.iter().filter(|id| !wanted.contains(&id.as_str())) {
-            self.remove(&Self::exemplar_rel(&model.class, &model.task, id)?)?;
+            self.remove(&Self::exemplar_rel(model.class, model.task, id)?)?;
         }
-        self.write_bytes(&model_path(&model.class, &model.task), text)?;
+        self.write_bytes(&model_path(model.class, model.task), model.text)?;
         Ok(true)
     }
 
@@ -152,53 +150,85 @@ impl StateStore for ModelStore {
                 let Some(text) = self.model_json(&name, task)? else {
                     continue;
                 };
-                let rel = model_path(&name, task);
-                let model = parse_model(&self.root().join(rel), &name, task, &text)?;
-                versions.insert((name.clone(), task.clone()), model.version);
+                let at = self.root().join(model_path(&name, task));
+                let version = model_version_of(&at, &name, task, &text)?;
+                versions.insert((name.clone(), task.clone()), version);
             }
         }
         Ok(versions)
     }
 
-    fn outcomes(&self) -> Result<Vec<OutcomeRecord>, StoreError> {
+    fn outcomes(&self) -> Result<Vec<OutcomeDoc>, StoreError> {
         let dir = self.records_dir()?;
-        let mut records: Vec<OutcomeRecord> =
-            crate::outcomes::read_json_dir(&dir).map_err(|e| match e {
-                crate::outcomes::OutcomeError::Store(s) => s,
-                other => StoreError::Invalid {
+        let entries = match std::fs::read_dir(&dir) {
+            Ok(entries) => entries,
+            Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+            Err(source) => {
+                return Err(StoreError::Io {
+                    path: dir,
+                    action: "list",
+                    source,
+                })
+            }
+        };
+        let mut docs = Vec::new();
+        for entry in entries {
+            let path = entry
+                .map_err(|source| StoreError::Io {
                     path: dir.clone(),
-                    why: other.to_string(),
-                },
+                    action: "list",
+                    source,
+                })?
+                .path();
+            let Some(name) = path.file_name().and_then(|n| n.to_str()) else {
+                continue;
+            };
+            // Hidden files are a writer's temporaries.
+            if name.starts_with('.') || !name.ends_with(".json") {
+                continue;
+            }
+            let text = std::fs::read(&path).map_err(|source| StoreError::Io {
+                path: path.clone(),
+                action: "read",
+                source,
             })?;
-        records.sort_by(|a, b| a.reported_unix_s.total_cmp(&b.reported_unix_s));
-        Ok(records)
+            let header: OutcomeHeader = super::model_store::parse_json(&path, &text)?;
+            docs.push(OutcomeDoc {
+                id: header.id,
+                reported_unix_s: header.reported_unix_s,
+                text,
+            });
+        }
+        docs.sort_by(|a, b| {
+            a.reported_unix_s
+                .total_cmp(&b.reported_unix_s)
+                .then(a.id.cmp(&b.id))
+        });
+        Ok(docs)
     }
 
-    fn append_outcome(&self, record: &OutcomeRecord) -> Result<(), StoreError> {
-        validate_name(&record.id)?;
-        let path = self.records_dir()?.join(format!("{}.json", record.id));
+    fn append_outcome(&self, outcome: &OutcomeDoc) -> Result<(), StoreError> {
+        validate_name(&outcome.id)?;
+        let dir = self.records_dir()?;
+        let path = dir.join(format!("{}.json", outcome.id));
         if path.exists() {
             return Err(StoreError::Conflict(format!(
                 "outcome {} is already stored",
-                record.id
+                outcome.id
             )));
         }
-        crate::outcomes::write_json(&path, record).map_err(|e| match e {
-            crate::outcomes::OutcomeError::Store(s) => s,
-            other => StoreError::Invalid {
-                path: path.clone(),
-                why: other.to_string(),
-            },
-        })
+        std::fs::create_dir_all(&dir).map_err(|source| StoreError::Io {
+            path: dir.clone(),
+            action: "create directory",
+            source,
+        })?;
+        write_atomic(&path, &outcome.text)
     }
 }
 
-/// Parses `dir:<path>` (or a bare path) into the directory it names.
-pub fn dir_of(spec: &str) -> Option<&Path> {
-    let rest = spec.strip_prefix("dir:").unwrap_or(spec);
-    if rest.is_empty() || rest.starts_with("postgres://") || rest.starts_with("postgresql://") {
-        None
-    } else {
-        Some(Path::new(rest))
-    }
+/// The fields of an outcome record the store reads.
+#[derive(serde::Deserialize)]
+struct OutcomeHeader {
+    id: String,
+    reported_unix_s: f64,
 }

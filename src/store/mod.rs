@@ -27,9 +27,11 @@ pub mod postgres;
 mod stale;
 
 pub use atomic::write_atomic;
-pub use backend::{model_text, parse_model, ExemplarChange, ModelVersions, StateStore};
+pub use backend::{
+    exemplar_dir, model_path, model_version_of, ExemplarChange, ExemplarDoc, ModelDoc,
+    ModelVersions, OutcomeDoc, StateStore,
+};
 pub use copy::{copy_state, CopyReport};
-pub use dir_backend::dir_of;
 pub use model_store::{class_path, ModelStore, CLASSES_DIR};
 pub use postgres::{PgConfig, PgStore, StoreEvent, NOTIFY_CHANNEL};
 pub use stale::STALE_AFTER;

@@ -28,8 +28,8 @@ pub mod train;
 pub use exemplar::Exemplar;
 pub use model::{KeypointDensity, LinkModel, TaskModel};
 pub use registry::{
-    exemplar_dir, model_path, read_exemplars, AddedExemplar, ModelRegistry, Reconciled,
-    ResolvedModel,
+    exemplar_dir, model_path, model_text, parse_model, read_exemplar, read_exemplars,
+    AddedExemplar, ModelRegistry, Reconciled, ResolvedModel,
 };
 pub use sequence::{TaskConflict, TaskFactor, TaskSequence};
 pub use train::{train, train_with, FitMethod, TrainConfig};

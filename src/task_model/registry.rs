@@ -17,9 +17,11 @@ use super::train::{train_with, TrainConfig};
 use super::TaskModelError;
 use crate::geometry::Point3;
 use crate::keypoints::{ClassDef, Keypoints3d};
-use crate::store::{model_text, parse_model, validate_name, ExemplarChange, StateStore};
+use crate::store::{validate_name, ExemplarChange, ExemplarDoc, ModelDoc, StateStore, StoreError};
+
+pub use crate::store::{exemplar_dir, model_path};
 use std::collections::BTreeMap;
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::sync::Arc;
 
 /// All class definitions and (class, task) models of a store.
@@ -134,16 +136,75 @@ pub struct Reconciled {
     pub result: Result<Arc<TaskModel>, TaskModelError>,
 }
 
-/// Relative path of a model file.
-pub fn model_path(class: &str, task: &str) -> PathBuf {
-    Path::new("task_models")
-        .join(class)
-        .join(format!("{task}.json"))
+/// The change of a (class, task)'s exemplars a refit goes with.
+#[derive(Debug, Clone, Copy)]
+enum Change<'a> {
+    None,
+    Add(&'a Exemplar),
+    Remove(&'a str),
 }
 
-/// Relative directory of a (class, task)'s exemplars.
-pub fn exemplar_dir(class: &str, task: &str) -> PathBuf {
-    Path::new("exemplars").join(class).join(task)
+/// The text a model is stored as: pretty JSON and a newline, as the directory writes it.
+pub fn model_text(model: &TaskModel) -> Result<Vec<u8>, StoreError> {
+    json_text(&model_path(&model.class, &model.task), model)
+}
+
+fn json_text<T: serde::Serialize>(at: &Path, value: &T) -> Result<Vec<u8>, StoreError> {
+    let mut text = serde_json::to_vec_pretty(value).map_err(|e| StoreError::Serialise {
+        path: at.to_path_buf(),
+        message: e.to_string(),
+    })?;
+    text.push(b'\n');
+    Ok(text)
+}
+
+/// Parses a stored model and checks it is the (class, task) it is stored under.
+pub fn parse_model(
+    at: &Path,
+    class: &str,
+    task: &str,
+    text: &[u8],
+) -> Result<TaskModel, TaskModelError> {
+    let model: TaskModel = serde_json::from_slice(text).map_err(|e| StoreError::BadField {
+        path: at.to_path_buf(),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    })?;
+    if model.class != class || model.task != task {
+        return Err(TaskModelError::Mismatch {
+            what: format!("model {}", at.display()),
+            expected: format!("{class}/{task}"),
+            got: model.id(),
+        });
+    }
+    Ok(model)
+}
+
+/// One stored exemplar, checked to be the (class, task) it is stored under.
+pub fn read_exemplar(
+    store: &dyn StateStore,
+    class: &str,
+    task: &str,
+    id: &str,
+) -> Result<Exemplar, TaskModelError> {
+    let text = store.exemplar_json(class, task, id)?;
+    let at =
+        Path::new(&store.location()).join(exemplar_dir(class, task).join(format!("{id}.json")));
+    let exemplar: Exemplar = serde_json::from_slice(&text).map_err(|e| StoreError::BadField {
+        path: at.clone(),
+        line: e.line(),
+        column: e.column(),
+        message: e.to_string(),
+    })?;
+    if exemplar.class != class || exemplar.task != task {
+        return Err(TaskModelError::Mismatch {
+            what: format!("exemplar {}", at.display()),
+            expected: format!("{class}/{task}"),
+            got: format!("{}/{}", exemplar.class, exemplar.task),
+        });
+    }
+    Ok(exemplar)
 }
 
 impl ModelRegistry {
@@ -173,14 +234,7 @@ impl ModelRegistry {
                 validate_name(task)?;
                 if let Some(text) = store.model_json(name, task)? {
                     let at = Path::new(&store.location()).join(model_path(name, task));
-                    let model = parse_model(&at, name, task, &text).map_err(|e| match e {
-                        crate::store::StoreError::Invalid { why, .. } => TaskModelError::Mismatch {
-                            what: format!("model {}", model_path(name, task).display()),
-                            expected: format!("{name}/{task}"),
-                            got: why,
-                        },
-                        other => other.into(),
-                    })?;
+                    let model = parse_model(&at, name, task, &text)?;
                     models.insert((name.clone(), task.clone()), Arc::new(model));
                 }
                 for id in store.exemplar_ids(name, task)? {
@@ -278,7 +332,7 @@ impl ModelRegistry {
             return Err(TaskModelError::ExemplarExists(exemplar.id));
         }
         let (class_name, task) = (exemplar.class.clone(), exemplar.task.clone());
-        let model = self.refit(store, &class, &task, ExemplarChange::Add(&exemplar))?;
+        let model = self.refit(store, &class, &task, Change::Add(&exemplar))?;
         self.exemplars
             .insert(exemplar.id.clone(), (class_name, task));
         Ok(AddedExemplar {
@@ -307,7 +361,7 @@ impl ModelRegistry {
             });
         }
         let class = self.class(&class_name)?.clone();
-        let model = self.refit(store, &class, &task, ExemplarChange::Remove(id))?;
+        let model = self.refit(store, &class, &task, Change::Remove(id))?;
         self.exemplars.remove(id);
         Ok(model)
     }
@@ -339,7 +393,7 @@ impl ModelRegistry {
                 if consistent || on_disk.is_empty() {
                     continue;
                 }
-                let result = self.refit(store, &class, task, ExemplarChange::None);
+                let result = self.refit(store, &class, task, Change::None);
                 out.push(Reconciled {
                     class: class.name.clone(),
                     task: task.clone(),
@@ -394,7 +448,7 @@ impl ModelRegistry {
             .exemplars
             .get(id)
             .ok_or_else(|| TaskModelError::ExemplarNotFound(id.to_string()))?;
-        Ok(store.exemplar(class, task, id)?)
+        read_exemplar(store, class, task, id)
     }
 
     /// Refits (class, task) from its stored exemplars and stores the model if its content
@@ -413,7 +467,7 @@ impl ModelRegistry {
                 from: borrow.class.clone(),
             });
         }
-        self.refit(store, &def, task, ExemplarChange::None)
+        self.refit(store, &def, task, Change::None)
     }
 
     /// Trains (class, task) from its stored exemplars with `change` applied, and commits the
@@ -424,16 +478,16 @@ impl ModelRegistry {
         store: &dyn StateStore,
         class: &ClassDef,
         task: &str,
-        change: ExemplarChange<'_>,
+        change: Change<'_>,
     ) -> Result<Arc<TaskModel>, TaskModelError> {
         let mut exemplars = read_exemplars(store, &class.name, task)?;
         match change {
-            ExemplarChange::None => {}
-            ExemplarChange::Add(exemplar) => {
+            Change::None => {}
+            Change::Add(exemplar) => {
                 exemplars.push(exemplar.clone());
                 exemplars.sort_by(|a, b| a.id.cmp(&b.id));
             }
-            ExemplarChange::Remove(id) => {
+            Change::Remove(id) => {
                 let before = exemplars.len();
                 exemplars.retain(|e| e.id != id);
                 if exemplars.len() == before {
@@ -451,7 +505,7 @@ impl ModelRegistry {
             previous_version,
             &self.train_config,
         )?;
-        if let (Some(old), ExemplarChange::None) = (&previous, change) {
+        if let (Some(old), Change::None) = (&previous, change) {
             let mut same = model.clone();
             same.version = old.version;
             // Compare as text with what is stored: a model read back from JSON need not give
@@ -461,7 +515,28 @@ impl ModelRegistry {
                 return Ok(old.clone());
             }
         }
-        store.commit_model(change, &model)?;
+        let model_json = model_text(&model)?;
+        let added_json = match change {
+            Change::Add(e) => Some((
+                e.id.as_str(),
+                json_text(&exemplar_dir(&e.class, &e.task), e)?,
+            )),
+            _ => None,
+        };
+        let store_change = match (change, &added_json) {
+            (Change::Add(_), Some((id, text))) => ExemplarChange::Add(ExemplarDoc { id, text }),
+            (Change::Remove(id), _) => ExemplarChange::Remove(id),
+            _ => ExemplarChange::None,
+        };
+        store.commit_model(
+            store_change,
+            ModelDoc {
+                class: &model.class,
+                task: &model.task,
+                version: model.version,
+                text: &model_json,
+            },
+        )?;
         let model = Arc::new(model);
         self.models.insert(key, model.clone());
         Ok(model)
@@ -479,15 +554,6 @@ pub fn read_exemplars(
     store
         .exemplar_ids(class, task)?
         .iter()
-        .map(|id| {
-            store.exemplar(class, task, id).map_err(|e| match e {
-                crate::store::StoreError::Invalid { path, why } => TaskModelError::Mismatch {
-                    what: format!("exemplar {}", path.display()),
-                    expected: format!("{class}/{task}"),
-                    got: why,
-                },
-                other => other.into(),
-            })
-        })
+        .map(|id| read_exemplar(store, class, task, id))
         .collect()
 }

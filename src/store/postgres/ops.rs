@@ -2,17 +2,25 @@
 
 use super::{db, get, PgStore, NOTIFY_CHANNEL};
 use crate::keypoints::{validate_borrows, ClassDef};
-use crate::outcomes::OutcomeRecord;
-use crate::store::backend::{model_text, ExemplarChange, ModelVersions, StateStore};
+use crate::store::backend::{
+    ExemplarChange, ExemplarDoc, ModelDoc, ModelVersions, OutcomeDoc, StateStore,
+};
 use crate::store::model_store::parse_json;
 use crate::store::{validate_name, StoreError};
-use crate::task_model::{Exemplar, TaskModel};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The pseudo path a database row is named by in errors (`postgres:task_models/cup/pour`).
 fn row_path(table: &str, key: &[&str]) -> PathBuf {
     PathBuf::from(format!("postgres:{table}/{}", key.join("/")))
+}
+
+/// A document's bytes as the text column holds them.
+fn text_of(path: &Path, bytes: &[u8]) -> Result<String, StoreError> {
+    String::from_utf8(bytes.to_vec()).map_err(|e| StoreError::Invalid {
+        path: path.to_path_buf(),
+        why: format!("not UTF-8 JSON: {e}"),
+    })
 }
 
 fn json_text<T: serde::Serialize>(path: &Path, value: &T) -> Result<String, StoreError> {
@@ -107,7 +115,7 @@ impl StateStore for PgStore {
         })
     }
 
-    fn exemplar(&self, class: &str, task: &str, id: &str) -> Result<Exemplar, StoreError> {
+    fn exemplar_json(&self, class: &str, task: &str, id: &str) -> Result<Vec<u8>, StoreError> {
         for name in [class, task, id] {
             validate_name(name)?;
         }
@@ -125,18 +133,8 @@ impl StateStore for PgStore {
                 .map_err(db("read an exemplar"))?;
             Ok(row.map(|r| r.get(0)))
         })?;
-        let body = body.ok_or_else(|| StoreError::NotFound { path: path.clone() })?;
-        let exemplar: Exemplar = parse_json(&path, body.as_bytes())?;
-        if exemplar.class != class || exemplar.task != task || exemplar.id != id {
-            return Err(StoreError::Invalid {
-                path,
-                why: format!(
-                    "row holds exemplar {} of {}/{}",
-                    exemplar.id, exemplar.class, exemplar.task
-                ),
-            });
-        }
-        Ok(exemplar)
+        body.map(String::into_bytes)
+            .ok_or(StoreError::NotFound { path })
     }
 
     fn model_json(&self, class: &str, task: &str) -> Result<Option<Vec<u8>>, StoreError> {
@@ -160,20 +158,17 @@ impl StateStore for PgStore {
     fn commit_model(
         &self,
         change: ExemplarChange<'_>,
-        model: &TaskModel,
+        model: ModelDoc<'_>,
     ) -> Result<(), StoreError> {
-        validate_name(&model.class)?;
-        validate_name(&model.task)?;
-        let path = row_path("task_models", &[&model.class, &model.task]);
-        let body = String::from_utf8(model_text(model)?).map_err(|e| StoreError::Serialise {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        validate_name(model.class)?;
+        validate_name(model.task)?;
+        let path = row_path("task_models", &[model.class, model.task]);
+        let body = text_of(&path, model.text)?;
         let added = match change {
             ExemplarChange::Add(e) => {
-                validate_name(&e.id)?;
-                let at = row_path("exemplars", &[&e.class, &e.task, &e.id]);
-                Some((e.id.clone(), json_text(&at, e)?))
+                validate_name(e.id)?;
+                let at = row_path("exemplars", &[model.class, model.task, e.id]);
+                Some((e.id.to_string(), text_of(&at, e.text)?))
             }
             _ => None,
         };
@@ -181,7 +176,7 @@ impl StateStore for PgStore {
             ExemplarChange::Remove(id) => Some(id.to_string()),
             _ => None,
         };
-        let (class, task) = (model.class.clone(), model.task.clone());
+        let (class, task) = (model.class.to_string(), model.task.to_string());
         let version = i64::try_from(model.version).map_err(|_| StoreError::Invalid {
             path: path.clone(),
             why: format!("version {} does not fit a bigint", model.version),
@@ -268,28 +263,32 @@ impl StateStore for PgStore {
         })
     }
 
-    fn outcomes(&self) -> Result<Vec<OutcomeRecord>, StoreError> {
+    fn outcomes(&self) -> Result<Vec<OutcomeDoc>, StoreError> {
         let pool = self.pool();
-        let rows: Vec<(String, String)> = self.block(async move {
+        self.block(async move {
             let client = get(&pool).await?;
             let rows = client
                 .query(
-                    "SELECT id, body FROM outcomes ORDER BY reported_unix_s, id",
+                    "SELECT id, reported_unix_s, body FROM outcomes ORDER BY reported_unix_s, id",
                     &[],
                 )
                 .await
                 .map_err(db("read the outcomes"))?;
-            Ok(rows.iter().map(|r| (r.get(0), r.get(1))).collect())
-        })?;
-        rows.iter()
-            .map(|(id, body)| parse_json(&row_path("outcomes", &[id]), body.as_bytes()))
-            .collect()
+            Ok(rows
+                .iter()
+                .map(|r| OutcomeDoc {
+                    id: r.get(0),
+                    reported_unix_s: r.get(1),
+                    text: r.get::<_, String>(2).into_bytes(),
+                })
+                .collect())
+        })
     }
 
-    fn append_outcome(&self, record: &OutcomeRecord) -> Result<(), StoreError> {
-        validate_name(&record.id)?;
-        let body = json_text(&row_path("outcomes", &[&record.id]), record)?;
-        let (id, at) = (record.id.clone(), record.reported_unix_s);
+    fn append_outcome(&self, outcome: &OutcomeDoc) -> Result<(), StoreError> {
+        validate_name(&outcome.id)?;
+        let body = text_of(&row_path("outcomes", &[&outcome.id]), &outcome.text)?;
+        let (id, at) = (outcome.id.clone(), outcome.reported_unix_s);
         let pool = self.pool();
         self.block(async move {
             let client = get(&pool).await?;
@@ -312,25 +311,24 @@ impl StateStore for PgStore {
 
     fn put_model_set(
         &self,
-        model: &TaskModel,
-        text: &[u8],
-        exemplars: &[Exemplar],
+        model: ModelDoc<'_>,
+        exemplars: &[ExemplarDoc<'_>],
     ) -> Result<bool, StoreError> {
-        validate_name(&model.class)?;
-        validate_name(&model.task)?;
-        let path = row_path("task_models", &[&model.class, &model.task]);
-        let body = String::from_utf8(text.to_vec()).map_err(|e| StoreError::Serialise {
-            path: path.clone(),
-            message: e.to_string(),
-        })?;
+        validate_name(model.class)?;
+        validate_name(model.task)?;
+        let path = row_path("task_models", &[model.class, model.task]);
+        let body = text_of(&path, model.text)?;
         let mut rows = Vec::new();
         for e in exemplars {
-            validate_name(&e.id)?;
-            let at = row_path("exemplars", &[&e.class, &e.task, &e.id]);
-            rows.push((e.id.clone(), json_text(&at, e)?));
+            validate_name(e.id)?;
+            let at = row_path("exemplars", &[model.class, model.task, e.id]);
+            rows.push((e.id.to_string(), text_of(&at, e.text)?));
         }
-        let (class, task) = (model.class.clone(), model.task.clone());
-        let version = model.version as i64;
+        let (class, task) = (model.class.to_string(), model.task.to_string());
+        let version = i64::try_from(model.version).map_err(|_| StoreError::Invalid {
+            path: path.clone(),
+            why: format!("version {} does not fit a bigint", model.version),
+        })?;
         let pool = self.pool();
         let changed = self.block(async move {
             let mut client = get(&pool).await?;
