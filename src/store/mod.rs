@@ -1,6 +1,8 @@
 //! The model store: class definitions, exemplars and fitted task models as JSON files under
-//! `models/` (issue 3, "Model store"). The paper keeps its exemplars and GMMs in memory; a
-//! service that retrains at run time needs them on disk, safely.
+//! `models/`. The paper keeps its exemplars and GMMs in memory; a service that retrains at
+//! run time needs them on disk, safely. [`StateStore`] puts the run-time part of it behind
+//! one trait with two backends: this directory (the default) and PostgreSQL ([`postgres`]),
+//! for a fleet of replicas sharing one state.
 //!
 //! Layout (relative to the store root): `classes/<class>.json`,
 //! `exemplars/<class>/<task>/<id>.json`, `task_models/<class>/<task>.json`,
