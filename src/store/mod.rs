@@ -1,6 +1,8 @@
 //! The model store: class definitions, exemplars and fitted task models as JSON files under
-//! `models/` (issue 3, "Model store"). The paper keeps its exemplars and GMMs in memory; a
-//! service that retrains at run time needs them on disk, safely.
+//! `models/`. The paper keeps its exemplars and GMMs in memory; a service that retrains at
+//! run time needs them on disk, safely. [`StateStore`] puts the run-time part of it behind
+//! one trait with two backends: this directory (the default) and PostgreSQL ([`postgres`]),
+//! for a fleet of replicas sharing one state.
 //!
 //! Layout (relative to the store root): `classes/<class>.json`,
 //! `exemplars/<class>/<task>/<id>.json`, `task_models/<class>/<task>.json`,
@@ -19,11 +21,21 @@
 //!   root (`..`, `/`, absolute paths, hidden files are all refused).
 
 mod atomic;
+mod backend;
+mod copy;
+mod dir_backend;
 mod model_store;
+pub mod postgres;
 mod stale;
 
 pub use atomic::write_atomic;
+pub use backend::{
+    exemplar_dir, model_path, model_version_of, ExemplarChange, ExemplarDoc, ModelDoc,
+    ModelVersions, OutcomeDoc, StateStore,
+};
+pub use copy::{copy_state, CopyReport};
 pub use model_store::{class_path, ModelStore, CLASSES_DIR};
+pub use postgres::{PgConfig, PgStore, StoreEvent, NOTIFY_CHANNEL};
 pub use stale::STALE_AFTER;
 
 use std::path::PathBuf;
@@ -98,6 +110,18 @@ pub enum StoreError {
         path: PathBuf,
         /// What is wrong.
         why: String,
+    },
+    /// A write lost a race with another writer (a model version already published by
+    /// another replica, an id already stored).
+    #[error("conflict: {0}")]
+    Conflict(String),
+    /// The database could not be reached or refused a statement.
+    #[error("database: cannot {action}: {message}")]
+    Database {
+        /// What we were doing.
+        action: &'static str,
+        /// The driver's message (never the password).
+        message: String,
     },
     /// A value could not be serialised to JSON.
     #[error("{path}: cannot serialise: {message}")]
