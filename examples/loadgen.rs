@@ -5,7 +5,9 @@
 //! cargo run --release --example loadgen [-- --sessions 48 --width 320 --task pour]
 //! ```
 //! `--no-artefacts` runs the server with `plan_artefacts = "off"` (no heatmap or surface
-//! rendered per plan), to show what the dashboard's pictures cost.
+//! rendered per plan), to show what the dashboard's pictures cost. `--store URL` runs the
+//! server on that store (`postgres://…`, password from `KEYGRASP_DB_PASSWORD`) instead of the
+//! shipped `models/` directory, to compare the two.
 //! Prints full sessions per second, p50/p99 session latency and the process's peak
 //! resident memory (VmHWM: server and client share the process, so it bounds the server).
 //! Then, per level, where a session's time goes: the mean client-side time of each RPC and
@@ -28,6 +30,7 @@ struct Options {
     task: String,
     levels: Vec<usize>,
     artefacts: keygrasp::service::config::ArtefactPolicy,
+    store: Option<String>,
 }
 
 fn parse_args() -> anyhow::Result<Options> {
@@ -38,6 +41,7 @@ fn parse_args() -> anyhow::Result<Options> {
         task: "pour".into(),
         levels: vec![1, 4, 16],
         artefacts: Default::default(),
+        store: None,
     };
     let mut args = std::env::args().skip(1);
     while let Some(flag) = args.next() {
@@ -56,6 +60,7 @@ fn parse_args() -> anyhow::Result<Options> {
                     .map(str::parse)
                     .collect::<Result<_, _>>()?
             }
+            "--store" => options.store = Some(value()?),
             "--no-artefacts" => options.artefacts = keygrasp::service::config::ArtefactPolicy::Off,
             other => anyhow::bail!("unknown flag {other}"),
         }
@@ -75,15 +80,20 @@ async fn run(options: Options) -> anyhow::Result<()> {
     let mut config = ServiceConfig::default();
     config.sessions.max_sessions = 64;
     config.plan_artefacts = options.artefacts;
+    config.store = options
+        .store
+        .clone()
+        .map(keygrasp::service::config::StoreSetting);
     let server = load_common::start_server(config).await?;
     let (frames, (width, height)) = load_common::rendered_frames(&options.class, options.width)?;
     let frames = Arc::new(frames);
     println!(
-        "loadgen: {} {} at {width}×{height}, {} frames per session, {} sessions per level",
+        "loadgen: {} {} at {width}×{height}, {} frames per session, {} sessions per level, store {}",
         options.class,
         options.task,
         frames.len(),
-        options.sessions_per_level
+        options.sessions_per_level,
+        options.store.as_deref().unwrap_or("dir:models")
     );
     println!(
         "{:>11} {:>10} {:>10} {:>10} {:>10} {:>12} {:>14}",
