@@ -11,6 +11,30 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 /// The pseudo path a database row is named by in errors (`postgres:task_models/cup/pour`).
+/// Writes a model's row at `version` inside `tx` and queues its notification, which the
+/// listeners receive when (and only if) the transaction commits.
+async fn publish_model(
+    tx: &deadpool_postgres::Transaction<'_>,
+    class: &str,
+    task: &str,
+    version: i64,
+    body: &str,
+) -> Result<(), StoreError> {
+    tx.execute(
+        "INSERT INTO task_models (class, task, version, body) VALUES ($1, $2, $3, $4)
+         ON CONFLICT (class, task) DO UPDATE
+         SET version = excluded.version, body = excluded.body, committed_at = now()",
+        &[&class, &task, &version, &body],
+    )
+    .await
+    .map_err(db("store a model"))?;
+    let payload = format!("{class}/{task}@{version}");
+    tx.execute("SELECT pg_notify($1, $2)", &[&NOTIFY_CHANNEL, &payload])
+        .await
+        .map_err(db("notify the replicas"))?;
+    Ok(())
+}
+
 fn row_path(table: &str, key: &[&str]) -> PathBuf {
     PathBuf::from(format!("postgres:{table}/{}", key.join("/")))
 }
@@ -230,19 +254,7 @@ impl StateStore for PgStore {
                     });
                 }
             }
-            tx.execute(
-                "INSERT INTO task_models (class, task, version, body) VALUES ($1, $2, $3, $4)
-                 ON CONFLICT (class, task) DO UPDATE
-                 SET version = excluded.version, body = excluded.body, committed_at = now()",
-                &[&class, &task, &version, &body],
-            )
-            .await
-            .map_err(db("store a model"))?;
-            // Delivered to the listeners when (and only if) the transaction commits.
-            let payload = format!("{class}/{task}@{version}");
-            tx.execute("SELECT pg_notify($1, $2)", &[&NOTIFY_CHANNEL, &payload])
-                .await
-                .map_err(db("notify the replicas"))?;
+            publish_model(&tx, &class, &task, version, &body).await?;
             tx.commit().await.map_err(db("commit a model"))?;
             Ok(())
         })
@@ -378,18 +390,7 @@ impl StateStore for PgStore {
                 .await
                 .map_err(db("store an exemplar"))?;
             }
-            tx.execute(
-                "INSERT INTO task_models (class, task, version, body) VALUES ($1, $2, $3, $4)
-                 ON CONFLICT (class, task) DO UPDATE
-                 SET version = excluded.version, body = excluded.body, committed_at = now()",
-                &[&class, &task, &version, &body],
-            )
-            .await
-            .map_err(db("store a model"))?;
-            let payload = format!("{class}/{task}@{version}");
-            tx.execute("SELECT pg_notify($1, $2)", &[&NOTIFY_CHANNEL, &payload])
-                .await
-                .map_err(db("notify the replicas"))?;
+            publish_model(&tx, &class, &task, version, &body).await?;
             tx.commit().await.map_err(db("commit an import"))?;
             Ok(true)
         })?;
