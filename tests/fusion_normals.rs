@@ -67,7 +67,6 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_every_clas
 
 const SCANS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/../shared/data/ycb");
 const MODELS: &str = concat!(env!("CARGO_MANIFEST_DIR"), "/models");
-const MUG_LIMIT_DEG: f64 = 9.0;
 
 /// The real scanned objects, rendered on the table from the same four noisy views: the
 /// median against the scan's normal averaged over one voxel (a scan's single facets scatter
@@ -114,17 +113,9 @@ fn median_normal_error_on_observed_surface_is_within_eight_degrees_on_the_ycb_sc
             errors.observed_deg.len(),
             points
         );
-        // The mug misses the limit (README, known problems): its 3–4 mm wall is seen from
-        // outside and, through the opening, from inside, and the fit's 6 mm ball takes in both
-        // sides. It is held to what it does today so that it cannot get worse unseen.
-        let limit_deg = if entry.id == "025_mug" {
-            MUG_LIMIT_DEG
-        } else {
-            MEDIAN_LIMIT_DEG
-        };
-        if smoothed.is_nan() || smoothed > limit_deg {
+        if smoothed.is_nan() || smoothed > MEDIAN_LIMIT_DEG {
             failures.push(format!(
-                "{}: median {smoothed:.1}° > {limit_deg}°",
+                "{}: median {smoothed:.1}° > {MEDIAN_LIMIT_DEG}°",
                 entry.id
             ));
         }

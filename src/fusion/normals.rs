@@ -28,6 +28,13 @@ use nalgebra::{Matrix4, Vector4};
 /// doubled the median error, a larger one (3.5) bent the normals of 6 mm shafts.
 pub(crate) const FIT_RADIUS_VOXELS: f64 = 3.0;
 
+/// Voxels farther than this behind the point, along the first fit's normal, are left out of
+/// the refit: past fusion's shallow band behind a surface (1.5 voxels) they can only hold
+/// the field of the wall's other face. On the YCB mug (a 3–4 mm wall seen from outside and,
+/// through its opening, from inside) the median error fell from 8.4° to 7.3°; one voxel gave
+/// 6.8° there but bent the shafts and handles by 0.2–0.3°.
+const FAR_SIDE_VOXELS: f64 = 1.5;
+
 /// Voxels whose |d̄| is at least this fraction of the truncation are not fitted.
 const CLAMP_FRACTION: f32 = 0.95;
 
@@ -46,8 +53,24 @@ impl PsdfGrid {
     /// The unit outward normal at `p` from the weighted fit of the field, or `None` where
     /// too few observed voxels surround it or the fit is degenerate.
     pub(crate) fn fitted_normal(&self, p: &Point3) -> Option<Vector3> {
-        let (_, gradient) = solve(&self.fit_samples(p))?;
-        gradient.try_normalize(1e-9)
+        let samples = self.fit_samples(p);
+        let (_, gradient) = solve(&samples)?;
+        let first = gradient.try_normalize(1e-9)?;
+        // A thin wall seen from both sides (a mug's, through its opening) puts the far
+        // face's field in the ball: refit on this side of the wall only.
+        let behind_m = -FAR_SIDE_VOXELS * self.config().voxel_size_m;
+        let near: Vec<Sample> = samples
+            .iter()
+            .filter(|s| s.offset_m.dot(&first) >= behind_m)
+            .copied()
+            .collect();
+        if near.len() == samples.len() {
+            return Some(first);
+        }
+        match solve(&near) {
+            Some((_, refit)) => refit.try_normalize(1e-9).or(Some(first)),
+            None => Some(first),
+        }
     }
 
     /// Observed, unclamped voxels within [`FIT_RADIUS_VOXELS`] of `p`, weighted.
@@ -197,5 +220,30 @@ mod tests {
         assert!(worst_deg < 1.0, "worst normal error {worst_deg:.2}°");
         // Nothing observed, nothing fitted.
         assert!(grid.fitted_normal(&(centre + Vector3::x() * 0.5)).is_none());
+    }
+
+    /// A 3.5 mm wall whose inner face is tilted 30° against the outer one (a mug's wall near
+    /// its handle): the ball around an outer point reaches past the inner face, whose field
+    /// must not bend the outer normal.
+    #[test]
+    fn a_thin_walls_far_face_does_not_bend_the_normal() {
+        let thickness_m = 0.0035;
+        let tilt = 30f64.to_radians();
+        let inner_normal = Vector3::new(-tilt.cos(), tilt.sin(), 0.0);
+        let inner_point = Point3::new(-thickness_m, 0.0, 0.0);
+        let mut grid = PsdfGrid::new(FusionConfig::default()).unwrap();
+        let reach = Vector3::repeat(0.012);
+        let origin = Point3::origin();
+        grid.fill_from_sdf(&(origin - reach), &(origin + reach), 0.0005, |p| {
+            let outer = p.x;
+            let inner = inner_normal.dot(&(p - inner_point));
+            outer.max(inner)
+        })
+        .unwrap();
+        let n = grid
+            .fitted_normal(&Point3::new(0.0, 0.0011, -0.0007))
+            .unwrap();
+        let error_deg = n.dot(&Vector3::x()).clamp(-1.0, 1.0).acos().to_degrees();
+        assert!(error_deg < 2.0, "outer normal {error_deg:.2}° off");
     }
 }
