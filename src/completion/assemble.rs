@@ -1,7 +1,9 @@
 //! Collects predicted triangles: keeps those that add surface where nothing is yet (observed
-//! or predicted), above the support plane and outside observed free space; then samples the
-//! completed points with their uncertainty.
+//! or predicted), above the support plane, outside observed free space and not facing into
+//! observed matter ([`super::facing`]); then samples the completed points with their
+//! uncertainty.
 
+use super::facing::{outward_normal, ObservedFacing};
 use super::{CompletionConfig, FreeSpace};
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::variation::surface_variation;
@@ -231,6 +233,7 @@ pub(super) struct Assembler<'a> {
     occupancy: Occupancy,
     support: Option<&'a Plane>,
     free_space: Option<&'a dyn FreeSpace>,
+    facing: ObservedFacing,
     vertices: Vec<Point3>,
     triangles: Vec<[u32; 3]>,
     /// Median edge length of the observed mesh, metres: the scale of "nearby".
@@ -263,6 +266,7 @@ impl<'a> Assembler<'a> {
             occupancy,
             support,
             free_space,
+            facing: ObservedFacing::new(observed),
             vertices: Vec::new(),
             triangles: Vec::new(),
             edge_m,
@@ -301,6 +305,7 @@ impl<'a> Assembler<'a> {
                     && above()
                     && !self.occupancy.covered_by_points(&centroid)
                     && !free()
+                    && outward_normal(tri).is_some_and(|n| !self.facing.contradicts(&centroid, &n))
             })
             .collect();
         for tri in &keep {
