@@ -236,6 +236,33 @@ fn outcomes_are_kept_in_order_and_once(make: &mut MakeStore) {
     assert_eq!(store.outcomes().unwrap().len(), 2);
 }
 
+/// The service's outcome store on a state store (how a fleet's replicas keep outcomes):
+/// stored before counted, refused twice, read back on reopening, synthetic ones apart.
+fn the_outcome_store_keeps_its_records_in_the_state(make: &mut MakeStore) {
+    use keygrasp::outcomes::OutcomeStore;
+    let store = make();
+    let mut outcomes = OutcomeStore::open_shared(store.clone()).unwrap();
+    assert!(outcomes.records().is_empty());
+    let mut synthetic = outcome("s1", 12.0);
+    synthetic.synthetic = true;
+    outcomes.append(outcome("a1", 10.0)).unwrap();
+    outcomes.append(synthetic.clone()).unwrap();
+    assert!(outcomes.append(outcome("a1", 13.0)).is_err(), "stored twice");
+    let key = outcome("a1", 0.0).key;
+    let counts = outcomes.counts()[&key];
+    assert_eq!((counts.reported, counts.synthetic), (1, 1));
+    assert_eq!(store.outcomes().unwrap().len(), 2);
+
+    let mut reopened = OutcomeStore::open_shared(store.clone()).unwrap();
+    assert_eq!(reopened.counts()[&key], counts);
+    assert_eq!(reopened.get("s1"), Some(&synthetic));
+    // What another replica committed is counted once, and not written again.
+    assert!(!reopened.take_in(outcome("a1", 10.0)));
+    assert!(reopened.take_in(outcome("c1", 14.0)));
+    assert_eq!(reopened.counts()[&key].reported, 2);
+    assert_eq!(store.outcomes().unwrap().len(), 2);
+}
+
 /// One case of the suite: its name and the function that runs it on a store factory.
 type Case = (&'static str, fn(&mut MakeStore));
 
@@ -264,6 +291,10 @@ const SUITE: &[Case] = &[
     (
         "outcomes_are_kept_in_order_and_once",
         outcomes_are_kept_in_order_and_once,
+    ),
+    (
+        "the_outcome_store_keeps_its_records_in_the_state",
+        the_outcome_store_keeps_its_records_in_the_state,
     ),
 ];
 
@@ -298,12 +329,93 @@ fn postgres_backend_passes_the_suite() {
         case(&mut make);
     }
     migrations_are_recorded_once_and_passwords_come_apart(&cluster);
+    the_session_registry_names_live_owners_only(&cluster);
+}
+
+/// Versions in `migrations/postgres/`.
+const MIGRATIONS: i32 = 3;
+
+/// Polls `check` for up to 20 s (heartbeats here are 100 ms, leases 1 s).
+fn soon(what: &str, check: impl Fn() -> bool) {
+    let start = std::time::Instant::now();
+    while start.elapsed() < std::time::Duration::from_secs(20) {
+        if check() {
+            return;
+        }
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    panic!("{what}: not within 20 s");
+}
+
+fn the_session_registry_names_live_owners_only(cluster: &pg_common::PgCluster) {
+    use keygrasp::store::{PgStore, Replica, SessionRegistry};
+    use std::sync::Mutex;
+    use std::time::Duration;
+    let url = cluster.create_database("registry");
+    let store = Arc::new(PgStore::open_url(&url).unwrap());
+    let replica = |name: &str| Replica {
+        id: name.into(),
+        address: format!("{name}.keygrasp:50051"),
+    };
+    let start = |name: &str, live: &Arc<Mutex<Vec<String>>>| {
+        let live = live.clone();
+        SessionRegistry::start(
+            store.clone(),
+            replica(name),
+            Box::new(move || live.lock().unwrap().clone()),
+            Duration::from_millis(100),
+            Duration::from_secs(1),
+        )
+    };
+    let (live_a, live_b) = (Arc::default(), Arc::default());
+    let a = start("a", &live_a);
+    let b = start("b", &live_b);
+    soon("registries healthy", || a.is_healthy() && b.is_healthy());
+
+    live_a.lock().unwrap().push("s1".to_string());
+    assert!(a.register("s1"), "a healthy registry confirms the row");
+    assert_eq!(b.owner_of("s1").unwrap(), Some(replica("a")));
+    // The owner itself does not name itself: it holds the session or it is gone.
+    assert_eq!(a.owner_of("s1").unwrap(), None);
+    assert_eq!(b.owner_of("nobody").unwrap(), None);
+
+    // Closed: the row goes.
+    live_a.lock().unwrap().clear();
+    a.remove("s1");
+    soon("a closed session is forgotten", || {
+        b.owner_of("s1").unwrap().is_none()
+    });
+
+    // A session the registration missed (database away) is written by the heartbeat.
+    live_a.lock().unwrap().push("s2".to_string());
+    soon("the heartbeat registers the live set", || {
+        b.owner_of("s2").unwrap() == Some(replica("a"))
+    });
+
+    // Graceful shutdown removes every row of the replica at once.
+    live_b.lock().unwrap().push("t1".to_string());
+    assert!(b.register("t1"));
+    assert_eq!(a.owner_of("t1").unwrap(), Some(replica("b")));
+    live_b.lock().unwrap().clear();
+    assert!(b.remove_all(Duration::from_secs(5)));
+    assert_eq!(a.owner_of("t1").unwrap(), None);
+
+    // A crashed replica (its task gone, nothing removed) is named until its lease lapses.
+    drop(a);
+    assert_eq!(b.owner_of("s2").unwrap(), Some(replica("a")));
+    soon("a crashed replica's rows lapse", || {
+        b.owner_of("s2").unwrap().is_none()
+    });
+    // And b's heartbeat sweeps the lapsed row away.
+    soon("lapsed rows are swept", || {
+        cluster.psql("registry", "SELECT count(*) FROM sessions") == "0"
+    });
 }
 
 fn migrations_are_recorded_once_and_passwords_come_apart(cluster: &pg_common::PgCluster) {
     let url = cluster.create_database("migrations");
     let first = keygrasp::store::PgStore::open_url(&url).unwrap();
-    assert_eq!(first.schema_version().unwrap(), 1);
+    assert_eq!(first.schema_version().unwrap(), MIGRATIONS);
     drop(first);
     // A second open (another replica) applies nothing again.
     let pw = tempfile::NamedTempFile::new().unwrap();
@@ -315,10 +427,10 @@ fn migrations_are_recorded_once_and_passwords_come_apart(cluster: &pg_common::Pg
     let shown = format!("{config:?} {}", config.location());
     assert!(!shown.contains(pg_common::PASSWORD), "{shown}");
     let second = keygrasp::store::PgStore::open(config).unwrap();
-    assert_eq!(second.schema_version().unwrap(), 1);
+    assert_eq!(second.schema_version().unwrap(), MIGRATIONS);
     assert_eq!(
         cluster.psql("migrations", "SELECT count(*) FROM keygrasp_schema_version"),
-        "1"
+        MIGRATIONS.to_string()
     );
     // A wrong password is refused, and the error does not carry it.
     let wrong = format!(

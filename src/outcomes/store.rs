@@ -4,6 +4,11 @@
 //! crash between the two leaves an index behind its records, which [`OutcomeStore::open`]
 //! recounts from the records and rewrites: the records are the truth, the index a summary
 //! for people and dashboards.
+//!
+//! With a shared state store (a fleet's database, [`OutcomeStore::open_shared`]) the records
+//! are rows there instead, written durably (committed) before they are counted, so every
+//! replica reads them and they outlive the replica that took them; the counts are kept in
+//! memory only, and [`OutcomeStore::take_in`] adds the records other replicas commit.
 
 use super::{read_json_dir, write_json, OutcomeError};
 use serde::{Deserialize, Serialize};
@@ -132,6 +137,8 @@ pub struct OutcomeStore {
     records: Vec<OutcomeRecord>,
     counts: BTreeMap<OutcomeKey, OutcomeCounts>,
     reconciled: bool,
+    /// The fleet's store the records go to, instead of `dir`.
+    shared: Option<std::sync::Arc<dyn crate::store::StateStore>>,
 }
 
 impl OutcomeStore {
@@ -161,7 +168,42 @@ impl OutcomeStore {
             records,
             counts,
             reconciled,
+            shared: None,
         })
+    }
+
+    /// Opens the records a shared state store holds (a fleet's database): appends go there.
+    pub fn open_shared(
+        state: std::sync::Arc<dyn crate::store::StateStore>,
+    ) -> Result<Self, OutcomeError> {
+        let mut records = state
+            .outcomes()?
+            .iter()
+            .map(OutcomeRecord::from_doc)
+            .collect::<Result<Vec<_>, _>>()?;
+        records.sort_by(|a, b| a.reported_unix_s.total_cmp(&b.reported_unix_s));
+        let mut counts: BTreeMap<OutcomeKey, OutcomeCounts> = BTreeMap::new();
+        for r in &records {
+            counts.entry(r.key.clone()).or_default().add(r);
+        }
+        Ok(OutcomeStore {
+            dir: PathBuf::from(state.location()),
+            records,
+            counts,
+            reconciled: false,
+            shared: Some(state),
+        })
+    }
+
+    /// Counts a record another replica committed to the shared store; false if it is
+    /// already here (our own, or announced twice).
+    pub fn take_in(&mut self, record: OutcomeRecord) -> bool {
+        if self.get(&record.id).is_some() {
+            return false;
+        }
+        self.counts.entry(record.key.clone()).or_default().add(&record);
+        self.records.push(record);
+        true
     }
 
     /// True when [`OutcomeStore::open`] found the index out of step with the records (or
@@ -184,6 +226,13 @@ impl OutcomeStore {
             )));
         }
         crate::store::validate_name(&record.id)?;
+        if let Some(state) = &self.shared {
+            // Committed before it is counted: an outcome acknowledged is in the database.
+            state.append_outcome(&record.to_doc()?)?;
+            self.counts.entry(record.key.clone()).or_default().add(&record);
+            self.records.push(record);
+            return Ok(());
+        }
         write_json(
             &self.dir.join("records").join(format!("{}.json", record.id)),
             &record,

@@ -35,7 +35,9 @@ pub use backend::{
 };
 pub use copy::{copy_state, CopyReport};
 pub use model_store::{class_path, ModelStore, CLASSES_DIR};
-pub use postgres::{PgConfig, PgStore, StoreEvent, NOTIFY_CHANNEL};
+pub use postgres::{
+    LiveSessions, PgConfig, PgStore, Replica, SessionRegistry, StoreEvent, NOTIFY_CHANNEL,
+};
 pub use stale::STALE_AFTER;
 
 use std::path::PathBuf;

@@ -1,6 +1,7 @@
 //! Change notifications: every commit of a model sends `NOTIFY keygrasp_models,
-//! '<class>/<task>@<version>'` inside its transaction, so listeners hear of it only once it
-//! is committed. A listener holds one connection of its own (outside the pool: a pooled
+//! '<class>/<task>@<version>'` inside its transaction, every change of a class definition
+//! `'class:<name>'` and every stored outcome `'outcome:<id>'` (triggers, migration 0003),
+//! so listeners hear of a change only once it is committed. A listener holds one connection of its own (outside the pool: a pooled
 //! connection would drop its LISTEN when recycled) and reconnects with backoff. Since
 //! notifications sent while it was away are lost, every (re)connection is announced as
 //! [`StoreEvent::Connected`], on which the receiver compares versions to catch up.
@@ -29,13 +30,31 @@ pub enum StoreEvent {
         /// The committed version.
         version: u64,
     },
+    /// A class definition was added, changed or removed.
+    ClassChanged {
+        /// The class.
+        name: String,
+    },
+    /// An outcome was stored (by any replica).
+    OutcomeAdded {
+        /// Its id.
+        id: String,
+    },
     /// The listening connection is lost or cannot be made; retrying with backoff.
     Lost(String),
 }
 
 impl StoreEvent {
-    /// Parses a notification payload `class/task@version`.
+    /// Parses a notification payload `class/task@version`, `class:<name>` or `outcome:<id>`.
     pub fn parse_payload(payload: &str) -> Option<StoreEvent> {
+        if let Some(id) = payload.strip_prefix("outcome:") {
+            return (!id.is_empty()).then(|| StoreEvent::OutcomeAdded { id: id.to_string() });
+        }
+        if let Some(name) = payload.strip_prefix("class:") {
+            return (!name.is_empty()).then(|| StoreEvent::ClassChanged {
+                name: name.to_string(),
+            });
+        }
         let (id, version) = payload.rsplit_once('@')?;
         let (class, task) = id.split_once('/')?;
         Some(StoreEvent::Changed {
@@ -155,6 +174,15 @@ mod tests {
             })
         );
         assert_eq!(StoreEvent::parse_payload("mug@1"), None);
+        assert_eq!(
+            StoreEvent::parse_payload("class:mug"),
+            Some(StoreEvent::ClassChanged { name: "mug".into() })
+        );
+        assert_eq!(StoreEvent::parse_payload("class:"), None);
+        assert_eq!(
+            StoreEvent::parse_payload("outcome:0f"),
+            Some(StoreEvent::OutcomeAdded { id: "0f".into() })
+        );
         assert_eq!(StoreEvent::parse_payload("mug/pour@x"), None);
     }
 }

@@ -15,15 +15,18 @@
 //!
 //! Schema: the plain-SQL files of `migrations/postgres/`, numbered, applied at open in one
 //! transaction under an advisory lock (replicas starting together apply them once) and
-//! recorded in `keygrasp_schema_version`.
+//! recorded in `keygrasp_schema_version`. 0001 holds the state, 0002 the session registry
+//! (`registry`), 0003 the triggers that announce class changes and new outcomes.
 //!
 //! The password comes from the URL, `KEYGRASP_DB_PASSWORD` or the file named by
 //! `KEYGRASP_DB_PASSWORD_FILE`; [`PgConfig::location`] and every log leave it out.
 
 mod listen;
 mod ops;
+mod registry;
 
 pub use listen::{StoreEvent, NOTIFY_CHANNEL};
+pub use registry::{LiveSessions, Replica, SessionRegistry, HEARTBEAT, LEASE};
 
 use super::StoreError;
 use std::future::Future;
@@ -35,11 +38,23 @@ use std::time::Duration;
 pub const CONNECT_TIMEOUT: Duration = Duration::from_secs(3);
 
 /// The migrations, in order: (version, name, SQL).
-const MIGRATIONS: &[(i32, &str, &str)] = &[(
-    1,
-    "state",
-    include_str!("../../../migrations/postgres/0001_state.sql"),
-)];
+const MIGRATIONS: &[(i32, &str, &str)] = &[
+    (
+        1,
+        "state",
+        include_str!("../../../migrations/postgres/0001_state.sql"),
+    ),
+    (
+        2,
+        "sessions",
+        include_str!("../../../migrations/postgres/0002_sessions.sql"),
+    ),
+    (
+        3,
+        "notify",
+        include_str!("../../../migrations/postgres/0003_notify.sql"),
+    ),
+];
 
 /// Arbitrary constant naming the advisory lock held while migrating.
 const MIGRATION_LOCK: i64 = 0x6b67_7261_7370;
@@ -243,6 +258,30 @@ impl PgStore {
             Err(StoreError::Database {
                 action: "run a statement",
                 message: "the database task ended without an answer".into(),
+            })
+        })
+    }
+
+    /// [`PgStore::block`], giving up after `wait` (the statement may still finish).
+    pub(crate) fn block_within<T: Send + 'static>(
+        &self,
+        wait: std::time::Duration,
+        future: impl Future<Output = Result<T, StoreError>> + Send + 'static,
+    ) -> Result<T, StoreError> {
+        let Some(runtime) = &self.runtime else {
+            return Err(StoreError::Database {
+                action: "run a statement",
+                message: "the store is shut down".into(),
+            });
+        };
+        let (tx, rx) = std::sync::mpsc::sync_channel(1);
+        runtime.spawn(async move {
+            let _ = tx.send(future.await);
+        });
+        rx.recv_timeout(wait).unwrap_or_else(|_| {
+            Err(StoreError::Database {
+                action: "run a statement",
+                message: format!("no answer within {wait:?}"),
             })
         })
     }

@@ -10,7 +10,6 @@ use crate::store::{validate_name, StoreError};
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-/// The pseudo path a database row is named by in errors (`postgres:task_models/cup/pour`).
 /// Writes a model's row at `version` inside `tx` and queues its notification, which the
 /// listeners receive when (and only if) the transaction commits.
 async fn publish_model(
@@ -35,6 +34,7 @@ async fn publish_model(
     Ok(())
 }
 
+/// The pseudo path a database row is named by in errors (`postgres:task_models/cup/pour`).
 fn row_path(table: &str, key: &[&str]) -> PathBuf {
     PathBuf::from(format!("postgres:{table}/{}", key.join("/")))
 }
@@ -54,6 +54,30 @@ fn json_text<T: serde::Serialize>(path: &Path, value: &T) -> Result<String, Stor
     })?;
     text.push('\n');
     Ok(text)
+}
+
+impl PgStore {
+    /// One stored outcome by id (what a notification names), `None` if it is not stored.
+    pub fn outcome(&self, id: &str) -> Result<Option<OutcomeDoc>, StoreError> {
+        validate_name(id)?;
+        let id = id.to_string();
+        let pool = self.pool();
+        self.block(async move {
+            let client = get(&pool).await?;
+            let row = client
+                .query_opt(
+                    "SELECT id, reported_unix_s, body FROM outcomes WHERE id = $1",
+                    &[&id],
+                )
+                .await
+                .map_err(db("read an outcome"))?;
+            Ok(row.map(|r| OutcomeDoc {
+                id: r.get(0),
+                reported_unix_s: r.get(1),
+                text: r.get::<_, String>(2).into_bytes(),
+            }))
+        })
+    }
 }
 
 impl StateStore for PgStore {
