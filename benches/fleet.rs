@@ -1,6 +1,10 @@
 //! Propagation time across a fleet: two real `keygrasp serve` processes on a throwaway
 //! PostgreSQL; 20 exemplar uploads to replica A, each timed from A's 201 answer until
 //! replica B's `/v1/models` shows the new version (polled every 2 ms). Prints p50 and max.
+//! Then 20 class definitions added with plain SQL, each timed from `psql`'s return (the
+//! commit) until B lists the class; and the cost of the session registry on OpenSession:
+//! 200 OpenSession calls (each closed again) on A against 200 on a replica with the
+//! directory store (no registry), p50 and p95 of the call as the client sees it.
 //!
 //! `cargo bench --bench fleet` (release build of the server). Needs PostgreSQL's initdb and
 //! pg_ctl, as the store tests do.
@@ -10,10 +14,54 @@ mod pg_common;
 #[path = "../tests/spawned/mod.rs"]
 mod spawned;
 
-use spawned::{shipped_models, Spawned, ADMIN_TOKEN};
+use keygrasp::service::proto::v1 as pb;
+use pb::grasp_planner_client::GraspPlannerClient;
+use spawned::{copy_tree, shipped_models, Spawned, ADMIN_TOKEN};
 use std::time::{Duration, Instant};
 
 const UPLOADS: usize = 20;
+const CLASSES: usize = 20;
+const OPENS: usize = 200;
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    sorted[((sorted.len() - 1) as f64 * q).round() as usize]
+}
+
+async fn lists_class(http: &reqwest::Client, server: &Spawned, class: &str) -> bool {
+    let Ok(r) = http.get(server.url("/v1/models")).send().await else {
+        return false;
+    };
+    r.text()
+        .await
+        .is_ok_and(|t| t.contains(&format!("\"{class}\"")))
+}
+
+/// OpenSession latency (ms, sorted) of `OPENS` calls on `server`, each session closed.
+async fn open_latencies(server: &Spawned) -> Vec<f64> {
+    let mut client = GraspPlannerClient::connect(server.grpc_uri())
+        .await
+        .expect("connect");
+    let mut times = Vec::with_capacity(OPENS);
+    for _ in 0..OPENS {
+        let started = Instant::now();
+        let id = client
+            .open_session(pb::OpenSessionRequest {
+                object_class: "cup".into(),
+                ..Default::default()
+            })
+            .await
+            .expect("open")
+            .into_inner()
+            .session_id;
+        times.push(started.elapsed().as_secs_f64() * 1e3);
+        client
+            .close_session(pb::CloseSessionRequest { session_id: id })
+            .await
+            .expect("close");
+    }
+    times.sort_by(f64::total_cmp);
+    times
+}
 
 fn variant(k: usize) -> serde_json::Value {
     let dir = shipped_models().join("exemplars/screwdriver/tool_use");
@@ -99,5 +147,54 @@ fn main() {
     println!(
         "fleet propagation A upload acknowledged -> B serves the version, {UPLOADS} uploads: \
          p50 {p50:.1} ms, max {max:.1} ms"
+    );
+
+    let mut class_ms = runtime.block_on(async {
+        let http = reqwest::Client::new();
+        let mut times = Vec::new();
+        for k in 1..=CLASSES {
+            let name = format!("bench{k}");
+            cluster.psql(
+                "bench",
+                &format!(
+                    "INSERT INTO classes (name, body) SELECT '{name}', \
+                     regexp_replace(body, '\"name\": \"cup\"', '\"name\": \"{name}\"') \
+                     FROM classes WHERE name = 'cup'"
+                ),
+            );
+            let committed = Instant::now();
+            let deadline = committed + Duration::from_secs(60);
+            while !lists_class(&http, &b, &name).await {
+                assert!(Instant::now() < deadline, "B never listed class {name}");
+                tokio::time::sleep(Duration::from_millis(2)).await;
+            }
+            times.push(committed.elapsed().as_secs_f64() * 1e3);
+        }
+        times
+    });
+    class_ms.sort_by(f64::total_cmp);
+    println!(
+        "fleet class change committed -> B serves the class, {CLASSES} classes: \
+         p50 {:.1} ms, max {:.1} ms",
+        percentile(&class_ms, 0.5),
+        class_ms[class_ms.len() - 1]
+    );
+
+    let models = work.path().join("dir-models");
+    copy_tree(&shipped_models(), &models);
+    let d = Spawned::start(&models, &work.path().join("d.log"));
+    let (registry, directory) = runtime.block_on(async {
+        // Warm both (connections, allocator) before timing.
+        let _ = open_latencies(&a).await;
+        let _ = open_latencies(&d).await;
+        (open_latencies(&a).await, open_latencies(&d).await)
+    });
+    println!(
+        "OpenSession, {OPENS} calls: with the session registry (PostgreSQL store) p50 {:.2} ms, \
+         p95 {:.2} ms; directory store (no registry) p50 {:.2} ms, p95 {:.2} ms",
+        percentile(&registry, 0.5),
+        percentile(&registry, 0.95),
+        percentile(&directory, 0.5),
+        percentile(&directory, 0.95)
     );
 }

@@ -26,6 +26,13 @@ pub struct Args {
     /// KEYGRASP_DB_PASSWORD or the file KEYGRASP_DB_PASSWORD_FILE names, not from here.
     #[arg(long, env = "KEYGRASP_STORE", hide_env_values = true)]
     pub store: Option<String>,
+    /// This replica's id in a fleet [default `<hostname>:<gRPC port>`].
+    #[arg(long, env = "KEYGRASP_REPLICA_ID")]
+    pub replica_id: Option<String>,
+    /// Address other replicas name to clients for this replica's sessions [default the
+    /// gRPC listen address, hostname for an unspecified IP].
+    #[arg(long, env = "KEYGRASP_ADVERTISE_ADDR")]
+    pub advertise_addr: Option<String>,
     /// Durable outcome store directory [default outcomes].
     #[arg(long, env = "KEYGRASP_OUTCOMES_DIR")]
     pub outcomes: Option<PathBuf>,
@@ -58,6 +65,12 @@ impl Args {
         }
         if let Some(store) = &self.store {
             config.store = Some(service::config::StoreSetting(store.clone()));
+        }
+        if let Some(id) = &self.replica_id {
+            config.replica_id = Some(id.clone());
+        }
+        if let Some(addr) = &self.advertise_addr {
+            config.advertise_addr = Some(addr.clone());
         }
         if let Some(outcomes) = &self.outcomes {
             config.outcomes_dir = outcomes.clone();

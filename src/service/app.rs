@@ -29,6 +29,7 @@ use tokio::sync::watch;
 mod admin;
 mod fuse;
 mod learning;
+mod owners;
 mod planning;
 
 pub use learning::{calibration_key, Learning};
@@ -88,7 +89,6 @@ pub struct App {
     /// The model store, once loaded (unset: not ready, see `load_error`).
     models: std::sync::OnceLock<Models>,
     load_error: Mutex<Option<String>>,
-    learning_ok: bool,
     store_online: AtomicBool,
     ready: AtomicBool,
     draining: AtomicBool,
@@ -97,7 +97,9 @@ pub struct App {
     recent_plans: Mutex<VecDeque<RecentPlan>>,
     outcomes: Mutex<BTreeMap<String, OutcomeCounts>>,
     /// The durable outcomes, proposals and calibration, or why they could not be opened.
-    learning: learning::LearningLock,
+    learning: learning::LearningSlot,
+    /// Where the fleet's sessions are (a database store only; see `owners`).
+    registry: std::sync::OnceLock<crate::store::SessionRegistry>,
 }
 
 impl App {
@@ -131,21 +133,27 @@ impl App {
             metrics::register_models(&models.model_versions());
         }
         // Outcomes that cannot be stored durably must not be accepted: the server stays up
-        // but not ready, as with a model store that fails to load.
-        let learning = Learning::open(&config.outcomes_dir, &config.models_dir)
-            .map(Mutex::new)
-            .map_err(|err| {
-                tracing::error!(outcomes_dir = %config.outcomes_dir.display(), error = %err, "cannot open the outcome store");
-                err.to_string()
-            });
-        if let Ok(l) = &learning {
-            metrics::register_stored_outcomes(&lock(l).store);
-        }
-        let load_error = match (&learning, load_error) {
-            (Err(why), None) => Some(format!("outcome store: {why}")),
-            (_, e) => e,
+        // but not ready, as with a model store that fails to load. A database store's
+        // outcomes are in the database, opened with its models.
+        let learning = learning::LearningSlot::default();
+        let learning_ok = match (&models, is_database) {
+            (Some(m), true) => learning.install(
+                Learning::open_shared(m.state.clone(), &config.outcomes_dir, &config.models_dir),
+                "database",
+            ),
+            (None, true) => {
+                learning.wait_for("waiting for the database");
+                false
+            }
+            (_, false) => learning.install(
+                Learning::open(&config.outcomes_dir, &config.models_dir),
+                &config.outcomes_dir.display().to_string(),
+            ),
         };
-        let learning_ok = learning.is_ok();
+        let load_error = match load_error {
+            None if !learning_ok => Some(format!("outcome store: {}", learning.error())),
+            e => e,
+        };
         let ready = models.is_some() && learning_ok;
         let loaded = models.is_some();
         let cell = std::sync::OnceLock::new();
@@ -159,7 +167,6 @@ impl App {
             memory,
             models: cell,
             load_error: Mutex::new(load_error),
-            learning_ok,
             store_online: AtomicBool::new(loaded || !is_database),
             ready: AtomicBool::new(ready),
             draining: AtomicBool::new(false),
@@ -168,6 +175,7 @@ impl App {
             recent_plans: Mutex::new(VecDeque::new()),
             outcomes: Mutex::new(BTreeMap::new()),
             learning,
+            registry: std::sync::OnceLock::new(),
         };
         let app = Arc::new(app);
         metrics::store_online(app.store_online.load(Ordering::Acquire));
@@ -180,10 +188,36 @@ impl App {
     /// Installs models loaded after start (a database that was unreachable at start).
     pub(crate) fn set_models(&self, models: Models) {
         metrics::register_models(&models.model_versions());
+        let state = models.state.clone();
         if self.models.set(models).is_ok() {
-            *lock(&self.load_error) = None;
+            // The database's outcomes are read now that it answers.
+            let learning_ok = self.learning.is_open()
+                || self.learning.install(
+                    Learning::open_shared(state, &self.config.outcomes_dir, &self.config.models_dir),
+                    "database",
+                );
+            *lock(&self.load_error) =
+                (!learning_ok).then(|| format!("outcome store: {}", self.learning.error()));
             self.set_store_online(true);
-            self.ready.store(self.learning_ok, Ordering::Release);
+            self.ready.store(learning_ok, Ordering::Release);
+        }
+    }
+
+    /// Opens the database's outcomes if that failed when the models were loaded (the
+    /// database went away in between): the replica turns ready once it works.
+    pub(crate) fn retry_learning(&self) {
+        if self.learning.is_open() {
+            return;
+        }
+        let Ok(models) = self.models() else { return };
+        let opened = Learning::open_shared(
+            models.state.clone(),
+            &self.config.outcomes_dir,
+            &self.config.models_dir,
+        );
+        if self.learning.install(opened, "database") {
+            *lock(&self.load_error) = None;
+            self.ready.store(true, Ordering::Release);
         }
     }
 
@@ -300,6 +334,7 @@ impl App {
         };
         let id = self.sessions.insert(&req.client.0, session)?;
         metrics::sessions_open(self.sessions.len());
+        self.register_session(&id);
         Ok(id)
     }
 
@@ -413,13 +448,19 @@ impl App {
     /// The session with this id (the id's length checked first).
     pub fn session(&self, session_id: &str) -> Result<Arc<Mutex<Session>>, ServiceError> {
         check_len("session_id", session_id, MAX_ID_LEN)?;
-        self.sessions.get(session_id)
+        self.sessions
+            .get(session_id)
+            .map_err(|err| self.not_held_here(session_id, err))
     }
 
     /// Closes a session and frees it.
     pub fn close_session(&self, session_id: &str) -> Result<ClosedSession, ServiceError> {
         check_len("session_id", session_id, MAX_ID_LEN)?;
-        let session = self.sessions.remove(session_id)?;
+        let session = self
+            .sessions
+            .remove(session_id)
+            .map_err(|err| self.not_held_here(session_id, err))?;
+        self.unregister_session(session_id);
         metrics::sessions_open(self.sessions.len());
         self.forget_plans_of(&[session_id.to_string()]);
         let session = lock(&session);
@@ -436,6 +477,9 @@ impl App {
         if !expired.is_empty() {
             tracing::info!(expired = expired.len(), "closed idle sessions");
             metrics::sessions_expired(expired.len());
+            for id in &expired {
+                self.unregister_session(id);
+            }
             self.forget_plans_of(&expired);
         }
         metrics::sessions_open(self.sessions.len());

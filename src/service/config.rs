@@ -107,6 +107,25 @@ pub fn redact_url(url: &str) -> String {
     }
 }
 
+/// The machine's name (the pod name in Kubernetes), for the default replica id.
+fn hostname() -> String {
+    let name = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .ok()
+        .or_else(|| std::env::var("HOSTNAME").ok())
+        .unwrap_or_default();
+    let name: String = name
+        .trim()
+        .chars()
+        .filter(|c| c.is_ascii_graphic())
+        .take(100)
+        .collect();
+    if name.is_empty() {
+        "keygrasp".into()
+    } else {
+        name
+    }
+}
+
 /// The parsed [`StoreSetting`].
 #[derive(Debug, Clone, PartialEq, Eq)]
 pub enum StoreSpec {
@@ -205,6 +224,14 @@ pub struct ServiceConfig {
     pub recent_plans: usize,
     /// Who may read plan artefacts.
     pub plan_artefacts: ArtefactPolicy,
+    /// This replica's id in a fleet, unique among the replicas of one database (the
+    /// session registry names the owner of a session by it). Default: `<hostname>:<gRPC
+    /// port>`.
+    pub replica_id: Option<String>,
+    /// Where clients reach this replica's gRPC port, told to a client that calls another
+    /// replica with one of this replica's sessions. Default: the gRPC listen address, with
+    /// the hostname in place of an unspecified IP (`0.0.0.0`).
+    pub advertise_addr: Option<String>,
     /// On SIGTERM, how long open streams and calls may run before they are ended with
     /// UNAVAILABLE and the process exits, seconds (Kubernetes kills at 30 s by default).
     pub drain_deadline_s: f64,
@@ -230,6 +257,8 @@ impl Default for ServiceConfig {
             recent_plans: 20,
             plan_artefacts: ArtefactPolicy::Token,
             drain_deadline_s: 20.0,
+            replica_id: None,
+            advertise_addr: None,
         }
     }
 }
@@ -276,9 +305,40 @@ impl ServiceConfig {
         }
     }
 
+    /// Who this replica is to the other replicas of a fleet (see `replica_id`).
+    pub fn replica(&self) -> crate::store::Replica {
+        let host = hostname();
+        let port = self.grpc_addr.port();
+        let id = self
+            .replica_id
+            .clone()
+            .unwrap_or_else(|| format!("{host}:{port}"));
+        let address = self.advertise_addr.clone().unwrap_or_else(|| {
+            if self.grpc_addr.ip().is_unspecified() {
+                format!("{host}:{port}")
+            } else {
+                self.grpc_addr.to_string()
+            }
+        });
+        crate::store::Replica { id, address }
+    }
+
     /// Rejects limits that would make the server useless or unsafe.
     pub fn validate(&self) -> Result<(), ConfigError> {
         self.store_spec()?;
+        for (what, value) in [
+            ("replica_id", &self.replica_id),
+            ("advertise_addr", &self.advertise_addr),
+        ] {
+            // Both travel in response metadata: visible ASCII, bounded.
+            if let Some(v) = value {
+                if v.is_empty() || v.len() > 128 || !v.bytes().all(|b| b.is_ascii_graphic()) {
+                    return Err(ConfigError::Invalid(format!(
+                        "{what} must be 1 to 128 visible ASCII characters, got {v:?}"
+                    )));
+                }
+            }
+        }
         let s = &self.sessions;
         let bad = |what: &str| Err(ConfigError::Invalid(what.to_string()));
         if s.max_sessions == 0 || s.max_frames_per_session == 0 || s.max_frame_pixels == 0 {
@@ -348,6 +408,27 @@ mod tests {
         assert_eq!(defaults.plan_artefacts, ArtefactPolicy::Token);
         assert_eq!(defaults.sessions.client_key, ClientKeySource::Peer);
         assert_eq!(defaults.drain_deadline_s, 20.0);
+    }
+
+    #[test]
+    fn replicas_default_to_host_and_port_and_reject_bad_ids() {
+        let config = ServiceConfig::from_toml("grpc_addr = \"127.0.0.1:50052\"\n").unwrap();
+        let replica = config.replica();
+        assert!(replica.id.ends_with(":50052"), "{replica:?}");
+        assert_eq!(replica.address, "127.0.0.1:50052");
+        let defaults = ServiceConfig::default().replica();
+        assert!(!defaults.address.starts_with("0.0.0.0"), "{defaults:?}");
+        let named = ServiceConfig::from_toml(
+            "replica_id = \"cell-7\"\nadvertise_addr = \"kg-1.keygrasp:50051\"\n",
+        )
+        .unwrap();
+        assert_eq!(named.replica().id, "cell-7");
+        assert_eq!(named.replica().address, "kg-1.keygrasp:50051");
+        for bad in ["", "a b", "caf\u{e9}"] {
+            let mut config = ServiceConfig::default();
+            config.replica_id = Some(bad.into());
+            assert!(config.validate().is_err(), "{bad:?} accepted");
+        }
     }
 
     #[test]

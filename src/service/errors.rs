@@ -32,6 +32,19 @@ pub enum ServiceError {
     /// The request is well formed but the state does not allow it (no frames fused yet).
     #[error("{0}")]
     FailedPrecondition(String),
+    /// The session is open on another replica of the fleet: FAILED_PRECONDITION (HTTP 409)
+    /// like any wrong-state call, with the owner in the response metadata
+    /// ([`SESSION_OWNER_KEY`], [`SESSION_OWNER_ADDRESS_KEY`]) so a client or proxy can retry
+    /// there without parsing the message.
+    #[error("{message}")]
+    SessionElsewhere {
+        /// For the client (names the owner too).
+        message: String,
+        /// The owner's replica id.
+        owner: String,
+        /// The owner's advertised gRPC address.
+        address: String,
+    },
     /// A limit: too many sessions, frames, or too much memory.
     #[error("{0}")]
     ResourceExhausted(String),
@@ -63,6 +76,7 @@ impl ServiceError {
             ServiceError::NotFound(_) => Code::NotFound,
             ServiceError::InvalidArgument(_) => Code::InvalidArgument,
             ServiceError::FailedPrecondition(_) => Code::FailedPrecondition,
+            ServiceError::SessionElsewhere { .. } => Code::FailedPrecondition,
             ServiceError::ResourceExhausted(_) => Code::ResourceExhausted,
             ServiceError::Unauthenticated(_) => Code::Unauthenticated,
             ServiceError::PermissionDenied(_) => Code::PermissionDenied,
@@ -79,6 +93,7 @@ impl ServiceError {
             ServiceError::NotFound(_) => StatusCode::NOT_FOUND,
             ServiceError::InvalidArgument(_) => StatusCode::BAD_REQUEST,
             ServiceError::FailedPrecondition(_) => StatusCode::CONFLICT,
+            ServiceError::SessionElsewhere { .. } => StatusCode::CONFLICT,
             ServiceError::ResourceExhausted(_) => StatusCode::TOO_MANY_REQUESTS,
             ServiceError::Unauthenticated(_) => StatusCode::UNAUTHORIZED,
             ServiceError::PermissionDenied(_) => StatusCode::FORBIDDEN,
@@ -95,6 +110,7 @@ impl ServiceError {
             ServiceError::NotFound(_) => "not_found",
             ServiceError::InvalidArgument(_) => "invalid_argument",
             ServiceError::FailedPrecondition(_) => "failed_precondition",
+            ServiceError::SessionElsewhere { .. } => "session_elsewhere",
             ServiceError::ResourceExhausted(_) => "resource_exhausted",
             ServiceError::Unauthenticated(_) => "unauthenticated",
             ServiceError::PermissionDenied(_) => "permission_denied",
@@ -127,11 +143,42 @@ pub fn bounded(message: &str, max: usize) -> String {
     format!("{}…", &message[..cut])
 }
 
+/// Response metadata (gRPC) and header (HTTP) naming the replica that owns a session.
+pub const SESSION_OWNER_KEY: &str = "x-keygrasp-session-owner";
+/// Response metadata (gRPC) and header (HTTP) with that replica's advertised address.
+pub const SESSION_OWNER_ADDRESS_KEY: &str = "x-keygrasp-session-owner-address";
+
+impl ServiceError {
+    /// The (key, value) pairs a response carries besides its status: the owner of a
+    /// session held elsewhere. Values that are not valid header text (another replica's
+    /// row, not ours to trust) are left out; the message still names them.
+    fn owner_pairs(&self) -> Vec<(&'static str, String)> {
+        match self {
+            ServiceError::SessionElsewhere { owner, address, .. } => [
+                (SESSION_OWNER_KEY, owner),
+                (SESSION_OWNER_ADDRESS_KEY, address),
+            ]
+            .into_iter()
+            .filter(|(_, v)| !v.is_empty() && v.len() <= 256 && v.bytes().all(|b| b.is_ascii_graphic()))
+            .map(|(k, v)| (k, v.clone()))
+            .collect(),
+            _ => Vec::new(),
+        }
+    }
+}
+
 impl From<ServiceError> for tonic::Status {
     fn from(err: ServiceError) -> Self {
-        tonic::Status::new(
+        let mut metadata = tonic::metadata::MetadataMap::new();
+        for (key, value) in err.owner_pairs() {
+            if let Ok(value) = value.parse() {
+                metadata.insert(key, value);
+            }
+        }
+        tonic::Status::with_metadata(
             err.grpc_code(),
             bounded(&err.to_string(), MAX_STATUS_MESSAGE_BYTES),
+            metadata,
         )
     }
 }
@@ -139,8 +186,19 @@ impl From<ServiceError> for tonic::Status {
 impl IntoResponse for ServiceError {
     fn into_response(self) -> Response {
         let message = bounded(&self.to_string(), MAX_STATUS_MESSAGE_BYTES);
-        let body = serde_json::json!({ "error": self.kind(), "message": message });
-        (self.http_status(), axum::Json(body)).into_response()
+        let mut body = serde_json::json!({ "error": self.kind(), "message": message });
+        let pairs = self.owner_pairs();
+        if let ServiceError::SessionElsewhere { owner, address, .. } = &self {
+            body["owner"] = owner.as_str().into();
+            body["owner_address"] = address.as_str().into();
+        }
+        let mut response = (self.http_status(), axum::Json(body)).into_response();
+        for (key, value) in pairs {
+            if let Ok(value) = axum::http::HeaderValue::from_str(&value) {
+                response.headers_mut().insert(key, value);
+            }
+        }
+        response
     }
 }
 
@@ -277,6 +335,11 @@ impl ServiceError {
             E::NotFound(_) => E::NotFound(message),
             E::InvalidArgument(_) => E::InvalidArgument(message),
             E::FailedPrecondition(_) => E::FailedPrecondition(message),
+            E::SessionElsewhere { owner, address, .. } => E::SessionElsewhere {
+                message,
+                owner,
+                address,
+            },
             E::ResourceExhausted(_) => E::ResourceExhausted(message),
             E::Unauthenticated(_) => E::Unauthenticated(message),
             E::PermissionDenied(_) => E::PermissionDenied(message),
@@ -349,6 +412,34 @@ mod tests {
         let full = ServiceError::ResourceExhausted("sessions".into());
         assert_eq!(full.grpc_code(), tonic::Code::ResourceExhausted);
         assert_eq!(full.http_status().as_u16(), 429);
+    }
+
+    #[test]
+    fn a_session_elsewhere_names_its_owner_in_metadata_and_headers() {
+        let err = ServiceError::SessionElsewhere {
+            message: "session 0a is open on replica b".into(),
+            owner: "b".into(),
+            address: "10.0.0.2:50051".into(),
+        };
+        let status = tonic::Status::from(err.clone());
+        assert_eq!(status.code(), tonic::Code::FailedPrecondition);
+        assert_eq!(status.metadata().get(SESSION_OWNER_KEY).unwrap(), "b");
+        assert_eq!(
+            status.metadata().get(SESSION_OWNER_ADDRESS_KEY).unwrap(),
+            "10.0.0.2:50051"
+        );
+        let response = err.into_response();
+        assert_eq!(response.status(), StatusCode::CONFLICT);
+        assert_eq!(response.headers().get(SESSION_OWNER_KEY).unwrap(), "b");
+        // A value that is no header text (a foreign row) is left out, never a panic.
+        let odd = ServiceError::SessionElsewhere {
+            message: "m".into(),
+            owner: "bad\nid".into(),
+            address: String::new(),
+        };
+        let status = tonic::Status::from(odd);
+        assert!(status.metadata().get(SESSION_OWNER_KEY).is_none());
+        assert_eq!(status.code(), tonic::Code::FailedPrecondition);
     }
 
     /// Every error a client's request can cause, and the code it must get: the client's

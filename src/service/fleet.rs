@@ -8,14 +8,22 @@
 //! version; a (re)connection means notifications may have been missed; either way the
 //! replica compares every stored version with the one it serves ([`Models::catch_up`]), so a
 //! missed or duplicated notification changes nothing. No replica retrains on a
-//! notification: the one that received the upload trained and committed the model.
+//! notification: the one that received the upload trained and committed the model. A class
+//! notification (and every reconnection) compares the stored class definitions with the
+//! served ones and, if they differ, reloads the registry ([`Models::reload_classes`]).
+//!
+//! The same thread starts the replica's session registry once the database is loaded: with
+//! a directory store there is one replica and no registry.
 
 use super::app::App;
 use super::config::{redact_url, ServiceConfig, StoreSpec};
 use super::errors::ServiceError;
 use super::metrics;
 use super::models::Models;
-use crate::store::{ModelStore, PgConfig, PgStore, StateStore, StoreEvent};
+use crate::store::postgres::{HEARTBEAT, LEASE};
+use crate::store::{
+    LiveSessions, ModelStore, PgConfig, PgStore, SessionRegistry, StateStore, StoreEvent,
+};
 use std::sync::{mpsc, Arc, Weak};
 use std::time::Duration;
 
@@ -89,12 +97,68 @@ pub(crate) fn start(app: &Arc<App>, loaded: Option<Option<Arc<PgStore>>>) {
                 },
             };
             if let Some(database) = database {
+                if let Some(app) = weak.upgrade() {
+                    install_registry(&app, &database);
+                }
                 follow(&weak, &database);
             }
         });
     if let Err(err) = spawned {
         tracing::error!(%err, "cannot start the store thread: no hot reload");
     }
+}
+
+/// Counts an outcome another replica stored (ours is already counted: `take_in` says so).
+fn take_in_outcome(app: &App, database: &PgStore, id: &str) {
+    let doc = match database.outcome(id) {
+        Ok(Some(doc)) => doc,
+        Ok(None) => return,
+        Err(err) => {
+            tracing::warn!(outcome_id = id, error = %err, "cannot read an announced outcome");
+            return;
+        }
+    };
+    match crate::outcomes::OutcomeRecord::from_doc(&doc).map(|r| app.take_in_outcome(r)) {
+        Ok(Ok(true)) => tracing::debug!(outcome_id = id, "outcome taken in from the database"),
+        Ok(Ok(false)) => {}
+        Ok(Err(err)) => tracing::debug!(error = %err, "outcome not taken in"),
+        Err(err) => tracing::warn!(outcome_id = id, error = %err, "ignored a malformed stored outcome"),
+    }
+}
+
+/// Counts every stored outcome this replica has not (a reconnection may have missed some).
+fn catch_up_outcomes(app: &App, database: &PgStore) {
+    let docs = match database.outcomes() {
+        Ok(docs) => docs,
+        Err(err) => {
+            tracing::warn!(error = %err, "cannot catch up with the stored outcomes");
+            return;
+        }
+    };
+    let mut new = 0usize;
+    for doc in docs {
+        if let Ok(record) = crate::outcomes::OutcomeRecord::from_doc(&doc) {
+            new += usize::from(matches!(app.take_in_outcome(record), Ok(true)));
+        }
+    }
+    if new > 0 {
+        tracing::info!(outcomes = new, "outcomes taken in from the database");
+    }
+}
+
+/// Starts this replica's session registry (see `store::postgres::registry`): the live set
+/// it writes at each heartbeat is the session table's ids.
+fn install_registry(app: &Arc<App>, database: &Arc<PgStore>) {
+    let replica = app.config.replica();
+    let weak = Arc::downgrade(app);
+    let live: LiveSessions = Box::new(move || {
+        weak.upgrade()
+            .map(|app| app.sessions.live_ids())
+            .unwrap_or_default()
+    });
+    tracing::info!(replica = %replica.id, address = %replica.address, "session registry started");
+    let registry = SessionRegistry::start(database.clone(), replica, live, HEARTBEAT, LEASE);
+    app.set_registry(registry);
 }
 
 fn load_until_ready(weak: &Weak<App>) -> Option<Option<Arc<PgStore>>> {
@@ -133,7 +197,7 @@ fn follow(weak: &Weak<App>, database: &Arc<PgStore>) {
         };
         let Some(app) = weak.upgrade() else { return };
         metrics::store_event(&event);
-        match &event {
+        let classes_may_differ = match &event {
             StoreEvent::Lost(why) => {
                 app.set_store_online(false);
                 tracing::warn!(error = %why, "lost the database; serving the last models read-only");
@@ -142,11 +206,34 @@ fn follow(weak: &Weak<App>, database: &Arc<PgStore>) {
             StoreEvent::Connected => {
                 app.set_store_online(true);
                 tracing::info!("listening for model changes");
+                true
             }
-            StoreEvent::Changed { .. } => {}
+            StoreEvent::ClassChanged { .. } => true,
+            StoreEvent::Changed { .. } => false,
+            StoreEvent::OutcomeAdded { id } => {
+                take_in_outcome(&app, database, id);
+                continue;
+            }
+        };
+        if matches!(event, StoreEvent::Connected) {
+            // Outcomes stored while this replica was not listening.
+            app.retry_learning();
+            catch_up_outcomes(&app, database);
         }
         let Ok(models) = app.models() else { continue };
         let started = std::time::Instant::now();
+        if classes_may_differ {
+            match models.reload_classes() {
+                Ok(changed) if changed.is_empty() => {}
+                Ok(changed) => {
+                    metrics::store_call("reload_classes", started.elapsed());
+                    tracing::info!(classes = %changed.join(","), "class definitions reloaded from the database");
+                    metrics::register_models(&models.model_versions());
+                    continue;
+                }
+                Err(err) => tracing::warn!(error = %err, "cannot reload the class definitions"),
+            }
+        }
         match models.catch_up() {
             Ok(swapped) => {
                 metrics::store_call("catch_up", started.elapsed());

@@ -280,6 +280,8 @@ pub fn store_event(event: &crate::store::StoreEvent) {
     let name = match event {
         crate::store::StoreEvent::Connected => "connected",
         crate::store::StoreEvent::Changed { .. } => "changed",
+        crate::store::StoreEvent::ClassChanged { .. } => "class_changed",
+        crate::store::StoreEvent::OutcomeAdded { .. } => "outcome_added",
         crate::store::StoreEvent::Lost(_) => "lost",
     };
     metrics::counter!("keygrasp_store_events_total", "event" => name).increment(1);

@@ -231,6 +231,40 @@ impl Models {
         self.catch_up_locked()
     }
 
+    /// Reloads the whole registry when the stored class definitions differ from the ones
+    /// served (a class added, changed or removed in the database): classes decide which
+    /// models exist and which borrow, so every model is read again with them; nothing is
+    /// retrained. Returns the names of the classes that changed (none: nothing swapped).
+    pub fn reload_classes(&self) -> Result<Vec<String>, ServiceError> {
+        let _writer = lock(&self.writer);
+        let stored = self.state.classes()?;
+        let current = self.registry();
+        let mut changed: Vec<String> = stored
+            .iter()
+            .filter(|(name, def)| current.classes().get(*name).map(|c| &**c) != Some(*def))
+            .map(|(name, _)| name.clone())
+            .collect();
+        changed.extend(
+            current
+                .classes()
+                .keys()
+                .filter(|name| !stored.contains_key(*name))
+                .cloned(),
+        );
+        if changed.is_empty() {
+            return Ok(changed);
+        }
+        if stored.is_empty() {
+            return Err(ServiceError::Unavailable(format!(
+                "model store {} has no class definitions left; keeping the served ones",
+                self.state.location()
+            )));
+        }
+        let next = ModelRegistry::load(&*self.state)?;
+        self.swap(next);
+        Ok(changed)
+    }
+
     fn catch_up_locked_if_shared(&self) -> Result<(), ServiceError> {
         if self.state.is_shared() {
             self.catch_up_locked()?;

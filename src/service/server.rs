@@ -29,6 +29,12 @@ pub async fn run(
     config: ServiceConfig,
     shutdown: impl Future<Output = ()> + Send + 'static,
 ) -> Result<(), ServiceError> {
+    let mut config = config;
+    // The port actually bound (a test binds port 0): the default replica id and the
+    // address advertised to the fleet are made from it.
+    if let Ok(addr) = grpc_listener.local_addr() {
+        config.grpc_addr = addr;
+    }
     let app = App::new(config)?;
     run_app(grpc_listener, http_listener, app, shutdown).await
 }
@@ -101,6 +107,10 @@ pub async fn run_app(
     };
     sweeper.abort();
     health_watch.abort();
+    // Graceful shutdown: this replica's sessions are gone, say so to the fleet now rather
+    // than when their lease lapses.
+    let leaving = app.clone();
+    let _ = tokio::task::spawn_blocking(move || leaving.unregister_all_sessions()).await;
     match finished {
         Some((grpc_result, http_result)) => {
             grpc_result.map_err(|e| ServiceError::Internal(format!("gRPC server: {e}")))?;

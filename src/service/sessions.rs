@@ -147,6 +147,17 @@ impl<S> SessionTable<S> {
         !entry.in_use() && now.duration_since(entry.last_used) > self.idle_ttl
     }
 
+    /// Ids of the sessions that have not expired (what the fleet's session registry lists
+    /// for this replica).
+    pub fn live_ids(&self) -> Vec<String> {
+        let now = Instant::now();
+        lock(&self.entries)
+            .iter()
+            .filter(|(_, e)| !self.is_expired(e, now))
+            .map(|(id, _)| id.clone())
+            .collect()
+    }
+
     /// Every open session, for the dashboard and memory accounting.
     pub fn snapshot(&self) -> Vec<(String, Arc<Mutex<S>>, Duration)> {
         let now = Instant::now();
@@ -223,6 +234,7 @@ mod tests {
         let busy = table.insert("c", "busy").unwrap();
         let held = table.get(&busy).unwrap();
         std::thread::sleep(Duration::from_millis(60));
+        assert_eq!(table.live_ids(), vec![busy.clone()]);
         assert_eq!(table.sweep(), vec![idle.clone()]);
         let err = table.get(&idle).unwrap_err();
         assert!(err.to_string().contains("unknown"), "{err}");

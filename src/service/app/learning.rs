@@ -1,6 +1,12 @@
 //! Outcomes that teach, on the service: the durable outcome store, the calibrator that gives
 //! every returned grasp its success probability, and the exemplar proposals an admin decides.
 //! The core lives in `crate::outcomes`; this file holds the locks and the service's errors.
+//!
+//! Where outcomes are stored follows the state store: with the directory store, under
+//! `outcomes_dir` as before; with a fleet's database, as rows there (so every replica
+//! counts and calibrates from every replica's reports, and they survive a replica's loss),
+//! opened once the database is loaded. Exemplar proposals stay under each replica's
+//! `outcomes_dir` either way (their approve/reject states have no table yet).
 
 use super::App;
 use crate::outcomes::{
@@ -9,6 +15,7 @@ use crate::outcomes::{
 };
 use crate::service::errors::ServiceError;
 use crate::service::sessions::lock;
+use crate::store::StateStore;
 use crate::task_model::Exemplar;
 use std::path::Path;
 use std::sync::{Arc, Mutex};
@@ -32,6 +39,24 @@ impl Learning {
         if store.was_reconciled() {
             tracing::info!(dir = %outcomes_dir.display(), "outcome index recounted from the records");
         }
+        Self::with_store(store, outcomes_dir, models_dir)
+    }
+
+    /// [`Learning::open`] with the records in a shared state store (a fleet's database).
+    pub fn open_shared(
+        state: Arc<dyn StateStore>,
+        outcomes_dir: &Path,
+        models_dir: &Path,
+    ) -> Result<Self, OutcomeError> {
+        let store = OutcomeStore::open_shared(state)?;
+        Self::with_store(store, outcomes_dir, models_dir)
+    }
+
+    fn with_store(
+        store: OutcomeStore,
+        outcomes_dir: &Path,
+        models_dir: &Path,
+    ) -> Result<Self, OutcomeError> {
         let proposals = ProposalStore::open(&outcomes_dir.join("proposals"))?;
         let prior = CalibrationFile::load(&models_dir.join(CALIBRATION_FILE))?;
         if prior.is_none() {
@@ -56,6 +81,48 @@ impl Learning {
     }
 }
 
+/// The learning state once opened, or why it is not (yet: a database store's outcomes are
+/// opened with its models, which may come after start).
+#[derive(Debug, Default)]
+pub struct LearningSlot {
+    cell: std::sync::OnceLock<Mutex<Learning>>,
+    error: Mutex<Option<String>>,
+}
+
+impl LearningSlot {
+    /// Installs `opened`, or records why it failed; returns whether learning is open.
+    pub(crate) fn install(&self, opened: Result<Learning, OutcomeError>, at: &str) -> bool {
+        match opened {
+            Ok(learning) => {
+                crate::service::metrics::register_stored_outcomes(&learning.store);
+                let _ = self.cell.set(Mutex::new(learning));
+            }
+            Err(err) => {
+                tracing::error!(outcomes = at, error = %err, "cannot open the outcome store");
+                *lock(&self.error) = Some(err.to_string());
+            }
+        }
+        self.is_open()
+    }
+
+    /// Not open yet, and why.
+    pub(crate) fn wait_for(&self, why: &str) {
+        *lock(&self.error) = Some(why.to_string());
+    }
+
+    /// True once open.
+    pub(crate) fn is_open(&self) -> bool {
+        self.cell.get().is_some()
+    }
+
+    /// Why it is not open.
+    pub(crate) fn error(&self) -> String {
+        lock(&self.error)
+            .clone()
+            .unwrap_or_else(|| "not opened".into())
+    }
+}
+
 /// `class/task` (or `class/a>b` for a sequence).
 pub fn calibration_key(class: &str, task: &str) -> String {
     format!("{class}/{task}")
@@ -63,12 +130,40 @@ pub fn calibration_key(class: &str, task: &str) -> String {
 
 impl App {
     pub(crate) fn learning(&self) -> Result<std::sync::MutexGuard<'_, Learning>, ServiceError> {
-        match &self.learning {
-            Ok(l) => Ok(lock(l)),
-            Err(why) => Err(ServiceError::Unavailable(format!(
-                "the outcome store is not open: {why}"
+        match self.learning.cell.get() {
+            Some(l) => Ok(lock(l)),
+            None => Err(ServiceError::Unavailable(format!(
+                "the outcome store is not open: {}",
+                self.learning.error()
             ))),
         }
+    }
+
+    /// Counts and calibrates with an outcome another replica committed to the database
+    /// (its notification, or a catch-up). Returns whether it was new here.
+    pub(crate) fn take_in_outcome(&self, record: OutcomeRecord) -> Result<bool, ServiceError> {
+        let mut learning = self.learning()?;
+        let (key, score, success, synthetic) = (
+            record.key.clone(),
+            record.score,
+            record.success(),
+            record.synthetic,
+        );
+        if !learning.store.take_in(record) {
+            return Ok(false);
+        }
+        // Synthetic outcomes are counted, never learned from, whichever replica took them.
+        if !synthetic {
+            learning.calibrator.report(
+                &calibration_key(&key.class, &key.task),
+                key.model_version,
+                CalibrationSample { score, success },
+            );
+        }
+        if let Some(counts) = learning.store.counts().get(&key) {
+            crate::service::metrics::stored_outcomes(&key, counts);
+        }
+        Ok(true)
     }
 
     /// The success probability of each score for a plan of `tasks` on `class` by a model of
@@ -220,8 +315,6 @@ pub fn outcome_error(err: OutcomeError) -> ServiceError {
     }
 }
 
-/// Lock type for [`App::learning`].
-pub type LearningLock = Result<Mutex<Learning>, String>;
 
 /// One (class, task)'s calibration as the dashboard shows it.
 #[derive(Debug, Clone)]
