@@ -37,11 +37,21 @@ services:
     # Idempotent: a second run finds every model version in place and changes nothing.
     command: ["store", "import", "--from", "/srv/keygrasp/models", "--to", "postgres://keygrasp@postgres:5432/keygrasp"]
     restart: "no"
+  # Each replica's id and address are what another replica names to a client that sends it
+  # a session it does not hold (FAILED_PRECONDITION, metadata x-keygrasp-session-owner).
   keygrasp-a:
     <<: *keygrasp
+    environment:
+      <<: *keygrasp-env
+      KEYGRASP_REPLICA_ID: keygrasp-a
+      KEYGRASP_ADVERTISE_ADDR: keygrasp-a:50051
     ports: ["8081:8080"]
   keygrasp-b:
     <<: *keygrasp
+    environment:
+      <<: *keygrasp-env
+      KEYGRASP_REPLICA_ID: keygrasp-b
+      KEYGRASP_ADVERTISE_ADDR: keygrasp-b:50051
     ports: ["8082:8080"]
   envoy:
     image: envoyproxy/envoy:v1.31-latest

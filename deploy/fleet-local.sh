@@ -54,7 +54,7 @@ export KEYGRASP_ADMIN_TOKEN=${KEYGRASP_ADMIN_TOKEN:-fleet-local-admin-token-0123
 
 start() {
     local name=$1 grpc=$2 http=$3
-    KEYGRASP_GRPC_ADDR=127.0.0.1:$grpc KEYGRASP_HTTP_ADDR=127.0.0.1:$http \
+    KEYGRASP_GRPC_ADDR=127.0.0.1:$grpc KEYGRASP_HTTP_ADDR=127.0.0.1:$http KEYGRASP_REPLICA_ID=$name \
         KEYGRASP_OUTCOMES_DIR="$WORK/outcomes-$name" \
         "$BIN" serve >"$WORK/$name.log" 2>&1 &
     PIDS+=($!)
