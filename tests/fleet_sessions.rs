@@ -59,7 +59,10 @@ async fn open(client: &mut GraspPlannerClient<Channel>, class: &str) -> String {
         .session_id
 }
 
-async fn plan(client: &mut GraspPlannerClient<Channel>, id: &str) -> Result<pb::PlanGraspResponse, tonic::Status> {
+async fn plan(
+    client: &mut GraspPlannerClient<Channel>,
+    id: &str,
+) -> Result<pb::PlanGraspResponse, tonic::Status> {
     client
         .plan_grasp(pb::PlanGraspRequest {
             session_id: id.into(),
@@ -103,7 +106,10 @@ fn frames() -> Vec<pb::Frame> {
 }
 
 /// Streams the cup frames into `id` and plans handover.
-async fn fuse_and_plan(client: &mut GraspPlannerClient<Channel>, id: &str) -> pb::PlanGraspResponse {
+async fn fuse_and_plan(
+    client: &mut GraspPlannerClient<Channel>,
+    id: &str,
+) -> pb::PlanGraspResponse {
     let messages: Vec<_> = frames()
         .into_iter()
         .map(|f| pb::StreamFramesRequest {
@@ -125,7 +131,10 @@ fn names_owner(status: &tonic::Status, owner: &str, address: &str) -> bool {
     status.code() == tonic::Code::FailedPrecondition
         && status.message().contains(owner)
         && status.metadata().get(OWNER).is_some_and(|v| v == owner)
-        && status.metadata().get(OWNER_ADDRESS).is_some_and(|v| v == address)
+        && status
+            .metadata()
+            .get(OWNER_ADDRESS)
+            .is_some_and(|v| v == address)
 }
 
 async fn stored_counts(http: &reqwest::Client, server: &Spawned) -> (u64, u64) {
@@ -193,11 +202,20 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
     let id = open(&mut on_a, "cup").await;
     eventually("B names A as the owner", || {
         let (mut client, id, address) = (on_b.clone(), id.clone(), a_address.clone());
-        async move { names_owner(&plan(&mut client, &id).await.unwrap_err(), "replica-a", &address) }
+        async move {
+            names_owner(
+                &plan(&mut client, &id).await.unwrap_err(),
+                "replica-a",
+                &address,
+            )
+        }
     })
     .await;
     let refused = close(&mut on_b, &id).await.unwrap_err();
-    assert!(names_owner(&refused, "replica-a", &a_address), "{refused:?}");
+    assert!(
+        names_owner(&refused, "replica-a", &a_address),
+        "{refused:?}"
+    );
     // An id nobody holds is NOT_FOUND on both replicas.
     let unknown = "0123456789abcdef0123456789abcdef";
     for client in [&mut on_a, &mut on_b] {
@@ -223,7 +241,10 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
         .await
         .unwrap();
     }
-    assert_eq!(cluster.psql("sessions", "SELECT count(*) FROM outcomes"), "2");
+    assert_eq!(
+        cluster.psql("sessions", "SELECT count(*) FROM outcomes"),
+        "2"
+    );
     assert!(
         !work.path().join("a.outcomes").join("records").exists(),
         "with the database store, outcome records are not files"
@@ -234,7 +255,10 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
     .await;
     let on_b_id = open(&mut on_b, "cup").await;
     let planned_on_b = fuse_and_plan(&mut on_b, &on_b_id).await;
-    let calibration = planned_on_b.grasps[0].calibration.as_ref().expect("provenance");
+    let calibration = planned_on_b.grasps[0]
+        .calibration
+        .as_ref()
+        .expect("provenance");
     assert_eq!(
         calibration.reported_samples, 1,
         "B calibrates with A's real outcome, not with the synthetic one"
@@ -259,7 +283,10 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
          regexp_replace(body, '\"name\": \"cup\"', '\"name\": \"mug2\"') FROM classes WHERE name = 'cup'",
     );
     for server in [&a, &b] {
-        eventually("the new class is served", || serves_class(&http, server, "mug2")).await;
+        eventually("the new class is served", || {
+            serves_class(&http, server, "mug2")
+        })
+        .await;
     }
     let mug = open(&mut on_b, "mug2").await;
     assert_eq!(mug.len(), 32);
@@ -271,12 +298,22 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
         .status()
         .unwrap();
     assert!(status.success());
-    eventually("A answers NOT_FOUND for a stopped replica's session", || {
-        let (mut client, id) = (on_a.clone(), mug.clone());
-        async move { plan(&mut client, &id).await.unwrap_err().code() == tonic::Code::NotFound }
+    eventually("B has stopped", || async {
+        let log = b.log();
+        log.contains("keygrasp stopped") || log.contains("drain deadline passed")
     })
     .await;
     assert!(b.log().contains("session registry started"), "{}", b.log());
+    // Removed, not lapsed: the rows were renewed moments ago, for 30 s.
+    assert_eq!(
+        cluster.psql(
+            "sessions",
+            "SELECT count(*) FROM sessions WHERE owner = 'replica-b'"
+        ),
+        "0"
+    );
+    let gone = plan(&mut on_a, &mug).await.unwrap_err();
+    assert_eq!(gone.code(), tonic::Code::NotFound, "{gone:?}");
 
     // A replica killed with SIGKILL leaves rows that lapse with their lease.
     let c = start("c");
@@ -292,7 +329,13 @@ async fn sessions_outcomes_and_classes_across_two_replicas() {
     let c_address = c.grpc_addr.to_string();
     eventually("A names C as the owner", || {
         let (mut client, id, address) = (on_a.clone(), doomed.clone(), c_address.clone());
-        async move { names_owner(&plan(&mut client, &id).await.unwrap_err(), "replica-c", &address) }
+        async move {
+            names_owner(
+                &plan(&mut client, &id).await.unwrap_err(),
+                "replica-c",
+                &address,
+            )
+        }
     })
     .await;
     c.kill9();

@@ -247,7 +247,10 @@ fn the_outcome_store_keeps_its_records_in_the_state(make: &mut MakeStore) {
     synthetic.synthetic = true;
     outcomes.append(outcome("a1", 10.0)).unwrap();
     outcomes.append(synthetic.clone()).unwrap();
-    assert!(outcomes.append(outcome("a1", 13.0)).is_err(), "stored twice");
+    assert!(
+        outcomes.append(outcome("a1", 13.0)).is_err(),
+        "stored twice"
+    );
     let key = outcome("a1", 0.0).key;
     let counts = outcomes.counts()[&key];
     assert_eq!((counts.reported, counts.synthetic), (1, 1));

@@ -201,7 +201,10 @@ impl OutcomeStore {
         if self.get(&record.id).is_some() {
             return false;
         }
-        self.counts.entry(record.key.clone()).or_default().add(&record);
+        self.counts
+            .entry(record.key.clone())
+            .or_default()
+            .add(&record);
         self.records.push(record);
         true
     }
@@ -229,7 +232,10 @@ impl OutcomeStore {
         if let Some(state) = &self.shared {
             // Committed before it is counted: an outcome acknowledged is in the database.
             state.append_outcome(&record.to_doc()?)?;
-            self.counts.entry(record.key.clone()).or_default().add(&record);
+            self.counts
+                .entry(record.key.clone())
+                .or_default()
+                .add(&record);
             self.records.push(record);
             return Ok(());
         }

@@ -193,7 +193,11 @@ impl App {
             // The database's outcomes are read now that it answers.
             let learning_ok = self.learning.is_open()
                 || self.learning.install(
-                    Learning::open_shared(state, &self.config.outcomes_dir, &self.config.models_dir),
+                    Learning::open_shared(
+                        state,
+                        &self.config.outcomes_dir,
+                        &self.config.models_dir,
+                    ),
                     "database",
                 );
             *lock(&self.load_error) =

@@ -159,7 +159,9 @@ impl ServiceError {
                 (SESSION_OWNER_ADDRESS_KEY, address),
             ]
             .into_iter()
-            .filter(|(_, v)| !v.is_empty() && v.len() <= 256 && v.bytes().all(|b| b.is_ascii_graphic()))
+            .filter(|(_, v)| {
+                !v.is_empty() && v.len() <= 256 && v.bytes().all(|b| b.is_ascii_graphic())
+            })
             .map(|(k, v)| (k, v.clone()))
             .collect(),
             _ => Vec::new(),

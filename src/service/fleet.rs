@@ -122,7 +122,9 @@ fn take_in_outcome(app: &App, database: &PgStore, id: &str) {
         Ok(Ok(true)) => tracing::debug!(outcome_id = id, "outcome taken in from the database"),
         Ok(Ok(false)) => {}
         Ok(Err(err)) => tracing::debug!(error = %err, "outcome not taken in"),
-        Err(err) => tracing::warn!(outcome_id = id, error = %err, "ignored a malformed stored outcome"),
+        Err(err) => {
+            tracing::warn!(outcome_id = id, error = %err, "ignored a malformed stored outcome")
+        }
     }
 }
 

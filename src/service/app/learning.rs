@@ -315,7 +315,6 @@ pub fn outcome_error(err: OutcomeError) -> ServiceError {
     }
 }
 
-
 /// One (class, task)'s calibration as the dashboard shows it.
 #[derive(Debug, Clone)]
 pub struct CalibrationView {

@@ -36,7 +36,10 @@ impl App {
             let confirmed = registry.register(id);
             metrics::store_call("session_register", started.elapsed());
             if !confirmed {
-                tracing::debug!(session_id = id, "session not registered yet: the registry heartbeat will");
+                tracing::debug!(
+                    session_id = id,
+                    "session not registered yet: the registry heartbeat will"
+                );
             }
         }
     }

@@ -230,11 +230,7 @@ async fn register(
     Ok(())
 }
 
-async fn remove(
-    pool: &deadpool_postgres::Pool,
-    me: &Replica,
-    id: &str,
-) -> Result<(), StoreError> {
+async fn remove(pool: &deadpool_postgres::Pool, me: &Replica, id: &str) -> Result<(), StoreError> {
     let client = get(pool).await?;
     client
         .execute(
