@@ -65,6 +65,14 @@ pub(crate) fn first_front_hit_width(
         Some(Hit {
             toi_m, front: true, ..
         }) if toi_m <= travel_m - MIN_CONTACT_GAP_M => Ok(travel_m - toi_m),
+        // The only surface across the whole opening is the back of the sampled point's own
+        // wall: nothing of the object's far side lies within the opening, so the object is
+        // wider than the hand along this axis (a mug 78 mm across in an 80 mm hand).
+        Some(Hit {
+            toi_m,
+            front: false,
+            ..
+        }) if toi_m >= travel_m - MIN_CONTACT_GAP_M => Err(CloseFailure::TooWide),
         Some(Hit { front: false, .. }) => Err(inside_or_open(mesh, known_space, &start, y)),
         _ => Err(CloseFailure::NoContact),
     }
