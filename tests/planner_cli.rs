@@ -77,14 +77,16 @@ fn plan_command_prints_the_issue_4_object_and_rejects_bad_input() {
         .values()
         .map(|n| n.as_u64().unwrap())
         .sum();
-    // Every one of the 135 candidates is dropped with a reason or passes; the plan returns
-    // at most `--max-grasps` (10) of those that pass.
+    // Every one of the 135 sampled candidates, and of the 24 rim pinches of a cup whose
+    // inside the views saw (`grasp::Rim`), is dropped with a reason or passes; the plan
+    // returns at most `--max-grasps` (10) of those that pass.
+    let candidates = 135 + 24;
     let returned = v["grasps"].as_array().unwrap().len();
     assert!(returned <= 10, "{stdout}");
     if returned < 10 {
-        assert_eq!(dropped as usize + returned, 135, "{stdout}");
+        assert_eq!(dropped as usize + returned, candidates, "{stdout}");
     } else {
-        assert!(dropped as usize + returned <= 135, "{stdout}");
+        assert!(dropped as usize + returned <= candidates, "{stdout}");
     }
     assert!(v["timings_ms"]["task_scoring"].as_f64().unwrap() >= 0.0);
 

@@ -123,6 +123,9 @@ pub struct PsdfGrid {
     /// Seen-free bits of blocks that hold no SDF (in front of the band), by key.
     pub(super) free_only: HashMap<BlockKey, VoxelMask, KeyBuild>,
     pub(super) frames: usize,
+    /// Where each integrated frame's camera stood (world frame): the map of known space
+    /// says from where it was seen (`SpaceMap::eyes`).
+    pub(super) eyes: Vec<crate::geometry::Point3>,
 }
 
 impl std::fmt::Debug for PsdfGrid {
@@ -146,6 +149,7 @@ impl PsdfGrid {
             index: HashMap::default(),
             free_only: HashMap::default(),
             frames: 0,
+            eyes: Vec::new(),
         })
     }
 

@@ -52,6 +52,8 @@ impl PsdfGrid {
             .for_each(|(slot, block)| updater.update_block(keys[slot], block));
         let free_blocks_marked = self.mark_free_in_front(frame, &updater, &touched, &band);
         self.frames += 1;
+        self.eyes
+            .push(Point3::from(frame.world_from_camera.translation.vector));
         Ok(IntegrationStats {
             pixels_used: pixels.used,
             pixels_grazing: pixels.grazing,

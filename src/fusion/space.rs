@@ -41,6 +41,8 @@ struct SpaceData {
     voxel_size_m: f64,
     index: HashMap<BlockKey, u32, KeyBuild>,
     blocks: Vec<BlockStates>,
+    /// The cameras' centres of the integrated frames, world frame.
+    eyes: Vec<Point3>,
 }
 
 /// An immutable, cheaply cloned (shared) map of [`SpaceState`] over the grid's voxels.
@@ -84,6 +86,7 @@ impl SpaceMap {
                 voxel_size_m,
                 index: HashMap::default(),
                 blocks: Vec::new(),
+                eyes: Vec::new(),
             }),
         }
     }
@@ -91,6 +94,12 @@ impl SpaceMap {
     /// Edge length of the voxels the states are held at, metres.
     pub fn voxel_size_m(&self) -> f64 {
         self.data.voxel_size_m
+    }
+
+    /// Where the cameras stood that saw this space (one centre per integrated frame, world
+    /// frame); empty for a map in which nothing was seen.
+    pub fn eyes(&self) -> &[Point3] {
+        &self.data.eyes
     }
 
     /// The state of the voxel nearest to `point_world`; non-finite points are Unknown.
@@ -220,6 +229,7 @@ impl PsdfGrid {
                 voxel_size_m: self.config().voxel_size_m,
                 index,
                 blocks,
+                eyes: self.eyes.clone(),
             }),
         }
     }

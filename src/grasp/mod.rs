@@ -81,6 +81,7 @@ mod optimise;
 mod patch;
 mod planner;
 mod refusal;
+mod rim;
 mod sampling;
 mod scene;
 mod support;
@@ -98,6 +99,7 @@ pub use mass::{
     PadGrip, VolumeSample, UNIFORM_DENSITY_KG_M3,
 };
 pub use planner::{plan, plan_in_scene, ArmReach};
+pub use rim::Rim;
 pub use sampling::sample_without_replacement;
 pub use scene::PlanningScene;
 pub use support::{table_walls, ClosingMesh};

@@ -494,9 +494,22 @@ pub fn plan_in_scene(
         .par_iter()
         .map(|&(i, rotation_rad)| ctx.candidate(i, rotation_rad))
         .collect();
+    let task_plan = !config.baseline;
+    // Rim pinches on an open vessel (`rim`): one candidate per azimuth, scored and checked
+    // like the sampled ones. Not for the paper's baseline, which samples uniformly alone.
+    let rim_results: Vec<Result<Grasp, DropReason>> = match scene.rim().filter(|_| task_plan) {
+        Some(rim) => {
+            let seed = reach.world_from_base().rotation * Vector3::x();
+            (0..super::rim::AZIMUTHS)
+                .into_par_iter()
+                .map(|k| ctx.best_of(&rim.poses(k, &seed)))
+                .collect()
+        }
+        None => Vec::new(),
+    };
     let mut dropped: BTreeMap<String, usize> = BTreeMap::new();
     let mut valid: Vec<Grasp> = Vec::new();
-    for r in results {
+    for r in results.into_iter().chain(rim_results) {
         match r {
             Ok(g) => valid.push(g),
             Err(reason) => *dropped.entry(reason.key().to_string()).or_default() += 1,
@@ -507,7 +520,6 @@ pub fn plan_in_scene(
     // Stable sort: ties keep sampling order.
     valid.sort_by(|a, b| b.score.total.total_cmp(&a.score.total));
     // A task plan returns task grasps only; the rest are counted and the best kept apart.
-    let task_plan = !config.baseline;
     let (mut valid, below_floor): (Vec<Grasp>, Vec<Grasp>) = if task_plan {
         valid
             .into_iter()

@@ -12,6 +12,7 @@
 use super::mass::{
     shell_samples, volume_samples, DensitySource, MassEstimate, VolumeSample, UNIFORM_DENSITY_KG_M3,
 };
+use super::rim::Rim;
 use super::support::ClosingMesh;
 use super::unknown::{UnknownProbe, UnknownSpace};
 use super::GraspError;
@@ -30,6 +31,8 @@ pub struct PlanningScene {
     /// The fused grid's unknown space near the object (`None`: not from cameras, the table
     /// walls stand for the underside).
     unknown: Option<UnknownSpace>,
+    /// An open vessel's rim, where rim pinches are tried (`rim`).
+    pub(crate) rim: Option<Rim>,
     /// The completed shape as solid column pieces (for the mass estimate of P4).
     volume: Vec<VolumeSample>,
     /// The object's mass and centre of mass: uniform density until
@@ -96,6 +99,7 @@ impl PlanningScene {
             mesh: closing,
             table: *table,
             unknown: None,
+            rim: None,
             volume,
             mass,
             surface_points: surface.len(),
@@ -138,8 +142,39 @@ impl PlanningScene {
             self.mesh.completed = Some(mesh.to_parry()?);
         }
         self.memory_bytes += space.memory_bytes();
-        self.unknown = Some(UnknownSpace::new(space, surface));
+        self.unknown = Some(UnknownSpace::new(space, surface, &self.table));
         Ok(())
+    }
+
+    /// Gives the scene the completion's axis of revolution (`point`, `direction`, and the
+    /// radius of the observed wall around it). Where it is an open vessel standing on the
+    /// table, whose inside a camera saw (which needs the map of [`PlanningScene::set_space`],
+    /// so call that first), the planner also tries rim pinches (`rim`). Returns whether a rim
+    /// was found.
+    pub fn set_revolution_axis(
+        &mut self,
+        surface: &Surface,
+        point: &Point3,
+        direction: &crate::geometry::Vector3,
+        radius_m: f64,
+    ) -> Result<bool, GraspError> {
+        self.check_surface(surface)?;
+        self.rim = self.unknown.as_ref().and_then(|u| {
+            Rim::find(
+                point,
+                direction,
+                radius_m,
+                &self.table.normal.into_inner(),
+                surface,
+                u.map(),
+            )
+        });
+        Ok(self.rim.is_some())
+    }
+
+    /// The rim found by [`PlanningScene::set_revolution_axis`], if any.
+    pub fn rim(&self) -> Option<&Rim> {
+        self.rim.as_ref()
     }
 
     /// The unknown-space rule over `surface` (the scene's), when the scene has a map.

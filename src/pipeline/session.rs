@@ -363,6 +363,20 @@ impl ObjectSession {
                     extraction.space.clone(),
                     perception.completion.as_ref().map(|c| &c.mesh),
                 )?;
+                // An open vessel of revolution (a cup) also gets rim pinches (`grasp::Rim`).
+                let axis = perception
+                    .completion
+                    .as_ref()
+                    .and_then(|c| c.applied.iter().find_map(|a| a.axis));
+                if let Some((axis, radius_m)) = axis.and_then(|a| a.fitted_radius_m.map(|r| (a, r)))
+                {
+                    scene.set_revolution_axis(
+                        &extraction.surface,
+                        &axis.point,
+                        &axis.direction,
+                        radius_m,
+                    )?;
+                }
                 // What the cameras saw through, in front of the object (the grid's free
                 // space) and beside it (the views' silhouettes), holds no mass.
                 let silhouettes: Vec<&Silhouette> = silhouettes.iter().collect();
