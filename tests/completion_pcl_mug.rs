@@ -10,10 +10,12 @@ use keygrasp::camera::{Frame, Keypoint2d, Mask};
 use keygrasp::completion::RevolutionAxis;
 use keygrasp::fusion::{ExtractConfig, FusionConfig};
 use keygrasp::geometry::{Isometry3, Plane, Point3, PointOrigin, Vector3};
-use keygrasp::grasp::{Gripper, PlannerConfig, PlanningScene};
+use keygrasp::grasp::{Gripper, PlannerConfig};
 use keygrasp::keypoints::ClassDef;
 use keygrasp::pipeline::perceive::{perceive_frames_with, PerceiveOptions, Perception};
-use keygrasp::pipeline::plan::plan;
+use keygrasp::pipeline::{
+    MemoryBudget, ObjectSession, Observation, PlanReport, PlanRequest, TaskScorer,
+};
 use keygrasp::robot::{default_world_from_base, Reachability, Robot};
 use keygrasp::segment::{segment_frame, table_world_from_camera, SegmentConfig, Segmentation};
 use keygrasp::store::ModelStore;
@@ -276,25 +278,18 @@ fn one_real_view_gives_a_mug_whose_far_side_exists() {
     );
 }
 
-/// Plans `task` on the completed single-view mug; returns the report and the body's axis.
-fn plan_on_the_mug(task: &str) -> Option<(keygrasp::pipeline::plan::PlanReport, RevolutionAxis)> {
+/// Plans `task` on the completed single-view mug; returns the report, the body's axis and
+/// the handle keypoint.
+fn plan_on_the_mug(task: &str) -> Option<(PlanReport, RevolutionAxis, Point3)> {
     let (frame, class_name) = pcl_mug_frame()?;
     Some(plan_on(&frame, &class_name, task))
 }
 
-/// Plans `task` on the single view `frame` of a `class_name`.
-fn plan_on(
-    frame: &Frame,
-    class_name: &str,
-    task: &str,
-) -> (keygrasp::pipeline::plan::PlanReport, RevolutionAxis) {
+/// Plans `task` on the single view `frame` of a `class_name` as a session does
+/// (`pipeline::ObjectSession`: fusion, completion, the scene with its unknown space, the
+/// completed mesh, the cup's rim and the class's densities), closing against unknown space.
+fn plan_on(frame: &Frame, class_name: &str, task: &str) -> (PlanReport, RevolutionAxis, Point3) {
     let class = class(class_name);
-    let perception = perceive(frame, &class);
-    let axis = perception
-        .completion
-        .as_ref()
-        .and_then(|c| c.applied.iter().find_map(|a| a.axis))
-        .expect("the cup's body is revolved");
     let models = Path::new(MODELS);
     let store = ModelStore::open(models).unwrap();
     let gripper = Gripper::load(&models.join("grippers/panda_hand.json")).unwrap();
@@ -306,79 +301,140 @@ fn plan_on(
         gripper.flange_from_tcp().unwrap(),
     )
     .with_table(Some(table));
-    // As a session builds it: the observed mesh, the completed one, and the view's unknown
-    // space.
-    let extraction = &perception.extraction;
-    let mut scene = PlanningScene::new(&extraction.surface, &extraction.mesh, &table).unwrap();
-    scene
-        .set_space(
-            &extraction.surface,
-            extraction.space.clone(),
-            perception.completion.as_ref().map(|c| &c.mesh),
-        )
-        .unwrap();
     let registry = ModelRegistry::load(&store).unwrap();
     let model = registry.resolve(&class.name, task).unwrap();
-    let report = plan(
-        &perception.extraction,
-        &perception.keypoints,
-        Some(&model),
-        &scene,
-        &gripper,
-        &reach,
-        &PlannerConfig {
-            close_against_unknown: true,
-            ..PlannerConfig::default()
-        },
+    let mut session = ObjectSession::new(
+        Arc::new(class),
+        table,
+        FusionConfig::default(),
+        MemoryBudget::unlimited(),
     )
     .unwrap();
-    let best = report.output.grasps.first();
+    session
+        .integrate(Observation {
+            frame: frame.clone(),
+            keypoints_3d: Default::default(),
+        })
+        .unwrap();
+    let planned = session
+        .plan(&PlanRequest {
+            model: Some(&model as &dyn TaskScorer),
+            gripper: &gripper,
+            reach: &reach,
+            config: PlannerConfig {
+                close_against_unknown: true,
+                ..PlannerConfig::default()
+            },
+        })
+        .unwrap();
+    let perception = &planned.perception;
+    let axis = perception
+        .completion
+        .as_ref()
+        .and_then(|c| c.applied.iter().find_map(|a| a.axis))
+        .expect("the cup's body is revolved");
+    let handle = perception.keypoints.keypoints["handle"];
+    let report = planned.report;
+    let output = &report.output;
     println!(
-        "{task}: {} grasps, dropped {:?}; best contacts at radii {:?} mm (fitted body radius {:.1} mm), p3 {:?}",
-        report.output.grasps.len(),
-        report.output.dropped,
-        best.map(|g| g.contacts.iter().map(|c| (radius(&axis, &c.point) * 1e3).round()).collect::<Vec<_>>()),
+        "{task}: {} grasps, dropped {:?}; fitted body radius {:.1} mm, handle keypoint {:.3?}",
+        output.grasps.len(),
+        output.dropped,
         axis.fitted_radius_m.unwrap_or(f64::NAN) * 1e3,
-        best.map(|g| g.score.p3),
+        handle.coords.as_slice(),
     );
-    (report, axis)
+    if let Some(g) = output.grasps.first() {
+        let s = &g.score;
+        println!(
+            "  best: total {:.3}, P1 {:.3} P2 {:.3} P3 {:.3} P4 {:.3}, width {:.1} mm, approach {:.2?}",
+            s.total,
+            s.p1,
+            s.p2,
+            s.p3,
+            s.p4,
+            g.width_m * 1e3,
+            (g.world_from_tcp.rotation * Vector3::z()).as_slice(),
+        );
+        for c in &g.contacts {
+            println!(
+                "  contact {:.3?}: {:.1} mm from the axis, {:.1} mm from the handle keypoint",
+                c.point.coords.as_slice(),
+                radius(&axis, &c.point) * 1e3,
+                (c.point - handle).norm() * 1e3
+            );
+        }
+    }
+    (report, axis, handle)
 }
 
-/// Outside the body's radius by more than this, a contact is on the handle, metres.
+/// A contact farther than this outside the body's fitted radius is off the body, metres.
 const OFF_BODY_M: f64 = 0.01;
 
-#[test]
-#[ignore = "planner: closing on the completed mesh against unknown space, every pour candidate is dropped (unobserved_contact 76, no_contact 27, friction_cone 24, object_collision 8 of 135)"]
-fn pouring_from_one_real_view_grasps_the_handle() {
-    let Some((report, axis)) = plan_on_the_mug("pour") else {
-        return;
-    };
+/// A contact on the handle is within this distance of the handle keypoint (its outermost
+/// point; the loop is some 5 cm tall), metres.
+const NEAR_HANDLE_M: f64 = 0.035;
+
+/// A body contact is at least this far from the handle keypoint, metres.
+const CLEAR_OF_HANDLE_M: f64 = 0.03;
+
+/// The best pour grasp holds (P1, P4 > 0), suits the task, and both its contacts are on the
+/// handle: off the body and near the handle keypoint.
+fn assert_on_the_handle(report: &PlanReport, axis: &RevolutionAxis, handle: &Point3) {
     let body = axis.fitted_radius_m.unwrap();
     let best = report.output.grasps.first().expect("a pour grasp");
     assert!(
-        best.contacts
-            .iter()
-            .any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
-        "no contact on the handle: {:?}",
-        best.contacts
+        best.score.p1 > 0.0 && best.score.p4 > 0.0,
+        "{:?}",
+        best.score
     );
+    assert!(best.score.p3 >= PlannerConfig::default().p3_floor);
+    for c in &best.contacts {
+        assert!(
+            radius(axis, &c.point) > body + 0.5 * OFF_BODY_M
+                && (c.point - handle).norm() < NEAR_HANDLE_M,
+            "a contact is not on the handle: {:?}",
+            best.contacts
+        );
+    }
 }
 
-#[test]
-#[ignore = "planner: closing on the completed mesh against unknown space, every handover candidate is dropped (no_contact 105, too_wide 19, unobserved_contact 7, friction_cone 3, object_collision 1 of 135)"]
-fn a_handover_from_one_real_view_grasps_the_body() {
-    let Some((report, axis)) = plan_on_the_mug("handover") else {
-        return;
-    };
+/// The best handover grasp holds, suits the task, and both its contacts are on the body (or
+/// its rim): within the body's radius and clear of the handle.
+fn assert_on_the_body(report: &PlanReport, axis: &RevolutionAxis, handle: &Point3) {
     let body = axis.fitted_radius_m.unwrap();
     let best = report.output.grasps.first().expect("a handover grasp");
     assert!(
-        best.contacts
-            .iter()
-            .all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
-        "a contact is off the body: {:?}",
-        best.contacts
+        best.score.p1 > 0.0 && best.score.p4 > 0.0,
+        "{:?}",
+        best.score
     );
+    assert!(best.score.p3 >= PlannerConfig::default().p3_floor);
+    for c in &best.contacts {
+        assert!(
+            radius(axis, &c.point) < body + OFF_BODY_M
+                && (c.point - handle).norm() > CLEAR_OF_HANDLE_M,
+            "a contact is off the body: {:?}",
+            best.contacts
+        );
+    }
+}
+
+#[test]
+#[ignore = "planner: every pour candidate is dropped, mostly on unknown space beside the handle that no camera ray measured (unobserved_contact 102, too_wide 25, friction_cone 16, object_collision 16 of 135 sampled + 24 rim pinches); README, Known problems"]
+fn pouring_from_one_real_view_grasps_the_handle() {
+    let Some((report, axis, handle)) = plan_on_the_mug("pour") else {
+        return;
+    };
+    assert_on_the_handle(&report, &axis, &handle);
+}
+
+#[test]
+#[ignore = "planner: no handover grasp; the body is too wide for the hand and every rim pinch stops on the wall's unseen, uncompleted face (too_wide 77, unobserved_contact 41, no_contact 30, object_collision 8, friction_cone 3 of 135 + 24); README, Known problems"]
+fn a_handover_from_one_real_view_grasps_the_body() {
+    let Some((report, axis, handle)) = plan_on_the_mug("handover") else {
+        return;
+    };
+    assert_on_the_body(&report, &axis, &handle);
 }
 
 /// The PCL frame WITHOUT a mask, segmented from its depth (`keygrasp::segment`), in a
@@ -459,39 +515,23 @@ fn without_a_mask_the_mug_and_its_table_are_found() {
 }
 
 #[test]
-#[ignore = "planner: as with the hand-made mask (unobserved_contact 89, no_contact 30, friction_cone 9, object_collision 7 of 135)"]
+#[ignore = "planner: as with the hand-made mask (unobserved_contact 97, too_wide 51, friction_cone 8, object_collision 3 of 135 + 24)"]
 fn without_a_mask_pouring_grasps_the_handle() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
     };
-    let (report, axis) = plan_on(&frame, &class_name, "pour");
-    let body = axis.fitted_radius_m.unwrap();
-    let best = report.output.grasps.first().expect("a pour grasp");
-    assert!(
-        best.contacts
-            .iter()
-            .any(|c| radius(&axis, &c.point) > body + OFF_BODY_M),
-        "no contact on the handle: {:?}",
-        best.contacts
-    );
+    let (report, axis, handle) = plan_on(&frame, &class_name, "pour");
+    assert_on_the_handle(&report, &axis, &handle);
 }
 
 #[test]
-#[ignore = "planner: as with the hand-made mask (no_contact 114, unobserved_contact 9, too_wide 6, object_collision 4, friction_cone 2 of 135)"]
+#[ignore = "planner: as with the hand-made mask (too_wide 75, unobserved_contact 44, no_contact 36, object_collision 3, friction_cone 1 of 135 + 24)"]
 fn without_a_mask_a_handover_grasps_the_body() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
     };
-    let (report, axis) = plan_on(&frame, &class_name, "handover");
-    let body = axis.fitted_radius_m.unwrap();
-    let best = report.output.grasps.first().expect("a handover grasp");
-    assert!(
-        best.contacts
-            .iter()
-            .all(|c| radius(&axis, &c.point) < body + OFF_BODY_M),
-        "a contact is off the body: {:?}",
-        best.contacts
-    );
+    let (report, axis, handle) = plan_on(&frame, &class_name, "handover");
+    assert_on_the_body(&report, &axis, &handle);
 }
 
 #[test]
