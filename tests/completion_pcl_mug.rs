@@ -420,7 +420,6 @@ fn assert_on_the_body(report: &PlanReport, axis: &RevolutionAxis, handle: &Point
 }
 
 #[test]
-#[ignore = "planner: every pour candidate is dropped, mostly on unknown space beside the handle that no camera ray measured (unobserved_contact 102, too_wide 25, friction_cone 16, object_collision 16 of 135 sampled + 24 rim pinches); README, Known problems"]
 fn pouring_from_one_real_view_grasps_the_handle() {
     let Some((report, axis, handle)) = plan_on_the_mug("pour") else {
         return;
@@ -429,7 +428,7 @@ fn pouring_from_one_real_view_grasps_the_handle() {
 }
 
 #[test]
-#[ignore = "planner: no handover grasp; the body is too wide for the hand and every rim pinch stops on the wall's unseen, uncompleted face (too_wide 77, unobserved_contact 41, no_contact 30, object_collision 8, friction_cone 3 of 135 + 24); README, Known problems"]
+#[ignore = "planner: no handover grasp; the body is too wide for the hand and every rim pinch stops on the wall's unseen, uncompleted face (too_wide 75, unobserved_contact 42, no_contact 30, object_collision 9, friction_cone 3 of 135 + 24); README, Known problems"]
 fn a_handover_from_one_real_view_grasps_the_body() {
     let Some((report, axis, handle)) = plan_on_the_mug("handover") else {
         return;
@@ -515,7 +514,6 @@ fn without_a_mask_the_mug_and_its_table_are_found() {
 }
 
 #[test]
-#[ignore = "planner: as with the hand-made mask (unobserved_contact 97, too_wide 51, friction_cone 8, object_collision 3 of 135 + 24)"]
 fn without_a_mask_pouring_grasps_the_handle() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
@@ -525,7 +523,7 @@ fn without_a_mask_pouring_grasps_the_handle() {
 }
 
 #[test]
-#[ignore = "planner: as with the hand-made mask (too_wide 75, unobserved_contact 44, no_contact 36, object_collision 3, friction_cone 1 of 135 + 24)"]
+#[ignore = "planner: as with the hand-made mask (too_wide 74, unobserved_contact 45, no_contact 36, object_collision 3, friction_cone 1 of 135 + 24)"]
 fn without_a_mask_a_handover_grasps_the_body() {
     let Some((frame, class_name, _, _)) = pcl_mug_maskless() else {
         return;
