@@ -173,6 +173,45 @@ async fn outcomes_survive_a_restart_and_an_approved_proposal_retrains() {
     let mut grpc = client(&server).await;
     let (_, third) = plan(&mut grpc).await;
     assert_eq!(reported_samples(&third), 1);
+    // So does the cup's hold calibration (any task's real report teaches it), beside the
+    // shipped simulated prior; the synthetic one is not in it.
+    let calibration: serde_json::Value = http
+        .get(server.url("/v1/calibration"))
+        .send()
+        .await
+        .unwrap()
+        .json()
+        .await
+        .unwrap();
+    let hold = calibration["hold"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|h| h["class"] == "cup")
+        .unwrap_or_else(|| panic!("no cup hold calibration: {calibration}"));
+    assert_eq!(hold["outcome"], "held");
+    assert_eq!(hold["reported_samples"], 1, "{calibration}");
+    assert!(hold["sim_samples"].as_u64().unwrap() > 0, "{calibration}");
+    assert_eq!(calibration["sequence"]["method"], "product_of_tasks");
+    let png = http
+        .get(server.url("/v1/hold-calibration/cup/reliability.png"))
+        .send()
+        .await
+        .unwrap();
+    assert_eq!(png.status(), 200);
+    assert_eq!(&png.bytes().await.unwrap()[1..4], b"PNG");
+    let dashboard = http
+        .get(server.url("/"))
+        .send()
+        .await
+        .unwrap()
+        .text()
+        .await
+        .unwrap();
+    assert!(
+        dashboard.contains("Hold calibration") && dashboard.contains("/v1/hold-calibration/cup/"),
+        "no hold panel on the dashboard"
+    );
 
     // The proposal: listed only with the token, approved, retrained.
     let unauthorised = http.get(server.url("/v1/proposals")).send().await.unwrap();

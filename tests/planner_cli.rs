@@ -87,6 +87,22 @@ fn plan_command_prints_the_issue_4_object_and_rejects_bad_input() {
         assert!(dropped as usize + returned <= 135, "{stdout}");
     }
     assert!(v["timings_ms"]["task_scoring"].as_f64().unwrap() >= 0.0);
+    // Every grasp carries its calibrated probability of holding and meeting the task (the
+    // shipped prior: the CLI sees no reports); a grasp offered apart, that of holding.
+    for g in v["grasps"].as_array().unwrap() {
+        let p = g["success_probability"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{g}");
+        assert_eq!(g["calibration"]["outcome"], "held_and_task_met", "{g}");
+        assert_eq!(g["calibration"]["key"], "cup/pour", "{g}");
+        assert!(g["calibration"]["sim_samples"].as_u64().unwrap() > 0, "{g}");
+        assert_eq!(g["calibration"]["reported_samples"], 0, "{g}");
+    }
+    if let Some(apart) = v["not_task_suitable"].as_object() {
+        assert_eq!(apart["calibration"]["outcome"], "held", "{stdout}");
+        assert_eq!(apart["calibration"]["key"], "cup", "{stdout}");
+        let p = apart["success_probability"].as_f64().unwrap();
+        assert!((0.0..=1.0).contains(&p), "{stdout}");
+    }
 
     let (ok, _, stderr) = run(&[
         "--capture",

@@ -50,6 +50,7 @@ fn outcome(id: &str, at: f64) -> OutcomeRecord {
         plan_id: "p1".into(),
         grasp_rank: 1,
         score: 0.7,
+        stability: Some(0.8),
         predicted_success: 0.6,
         held: true,
         task_met: false,

@@ -78,6 +78,18 @@ def parse_report(text):
     return held, "task_met" in words
 
 
+def print_calibration(c, indent="     "):
+    """Where a probability comes from: the event it is of, the calibration's key and method,
+    its samples, and for a task sequence each task's part (the product assumes the tasks
+    succeed independently)."""
+    # Servers before the `outcome` field give task grasps only: held and task met.
+    outcome = c.outcome or "held_and_task_met"
+    print(f"{indent}calibration {c.key} ({c.method}): P({outcome}) {c.probability:.3f} at score "
+          f"{c.calibrated_score:.3f}; {c.sim_samples} simulated, {c.reported_samples} reported outcomes")
+    for part in c.parts:
+        print_calibration(part, indent + "  part ")
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--server", default="localhost:50051")
@@ -143,9 +155,16 @@ def main():
                   f"{g.success_probability:6.3f} {g.width_m * 1000:8.1f}  ({t.x:+.3f}, {t.y:+.3f}, {t.z:+.3f})")
             if g.task_factors:
                 print("     task factors: " + " · ".join(f"{f.task} {f.factor:.3f}" for f in g.task_factors))
+            print_calibration(g.calibration)
+        if plan.HasField("refusal"):
+            print(f"refused ({plan.refusal.reason}): {plan.refusal.message}")
+        if plan.HasField("not_task_suitable"):
+            # Offered apart, never a task grasp: its probability is of holding only.
+            g = plan.not_task_suitable
             c = g.calibration
-            print(f"     calibration {c.key} ({c.method}): {c.sim_samples} simulated, "
-                  f"{c.reported_samples} reported outcomes")
+            print(f"not task-suitable: total {g.score.total:.3f}, P3 {g.score.p3:.3f}; "
+                  f"P({c.outcome or 'held'}) {g.success_probability:.3f} (does not suit the task)")
+            print_calibration(c)
         if plan.HasField("conflict"):
             print(f"no grasp: {plan.conflict.message}")
         if args.report is None:

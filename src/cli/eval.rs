@@ -42,8 +42,9 @@ pub struct Args {
     /// Model directory.
     #[arg(long, default_value = "models")]
     models: PathBuf,
-    /// Also write the success-calibration prior fitted on every task-model trial here (the
-    /// server's `models/calibration.json`).
+    /// Also write the calibrations' prior here (the server's `models/calibration.json`):
+    /// success samples per class/task from every task-model trial with a grasp, hold
+    /// samples per class from every judged grasp of every model.
     #[arg(long)]
     calibration_out: Option<PathBuf>,
     /// Render the views at the D415's full 1280×720 instead of 640×360 (slower).
@@ -262,7 +263,6 @@ pub fn run(args: Args) -> anyhow::Result<()> {
     };
     std::fs::create_dir_all(&args.out)
         .with_context(|| format!("creating {}", args.out.display()))?;
-    std::fs::write(args.out.join("report.md"), report.markdown())?;
     let calibration_trials: Vec<Trial> = report
         .trials
         .iter()
@@ -270,8 +270,16 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         .cloned()
         .collect();
     let generated_by = format!(
-        "keygrasp eval --trials {} --sweep-trials {} --seed {}",
-        args.trials, args.sweep_trials, args.seed
+        "keygrasp eval --trials {} --sweep-trials {} --seed {}{}",
+        args.trials,
+        args.sweep_trials,
+        args.seed,
+        args.calibration_out
+            .as_ref()
+            .map_or(String::new(), |p| format!(
+                " --calibration-out {}",
+                p.display()
+            ))
     );
     let calibration = keygrasp::eval::calibration::write(
         &calibration_trials,
@@ -279,14 +287,26 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         args.calibration_out.as_deref(),
         &generated_by,
     )?;
+    // The eval report carries both calibrations' held-out reliability after Table I.
+    std::fs::write(
+        args.out.join("report.md"),
+        format!("{}\n{}", report.markdown(), calibration.markdown()),
+    )?;
     println!(
-        "success calibration: ECE {} on {} held-out trials (10 bins, pooled over models); {}",
-        calibration
-            .ece
-            .map_or("n/a".to_string(), |e| format!("{e:.3}")),
-        calibration.held_out,
-        args.out.join("reliability.png").display()
+        "{}\ndiagrams: {} (success), {} (hold); per-key rows with counts and noise floors: {}",
+        calibration.summary(),
+        args.out.join("reliability.png").display(),
+        args.out.join("reliability_hold.png").display(),
+        args.out.join("calibration.md").display()
     );
+    if let Some(path) = &args.calibration_out {
+        println!(
+            "wrote the prior ({} success and {} hold samples) to {}",
+            calibration.success.samples.values().sum::<usize>(),
+            calibration.hold.samples.values().sum::<usize>(),
+            path.display()
+        );
+    }
     std::fs::write(
         args.out.join("report.json"),
         serde_json::to_vec_pretty(&report)?,

@@ -4,6 +4,7 @@ mod demo;
 mod eval;
 mod make_defaults;
 mod plan;
+mod plan_calibration;
 mod reconstruct;
 mod render_scene;
 mod score;

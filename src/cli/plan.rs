@@ -3,6 +3,7 @@
 //! (sec. III-D) — and print the ranked grasps, optionally as the JSON object of issue 4 and
 //! as a picture of the heatmap with the chosen grasp drawn as the gripper.
 
+use super::plan_calibration;
 use anyhow::{bail, Context};
 use keygrasp::capture::Capture;
 use keygrasp::fusion::{Extraction, FusionConfig};
@@ -119,6 +120,8 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         ..PlannerConfig::default()
     };
     let p3_floor = config.p3_floor;
+    let planner = config.clone();
+    let mut task_versions = Vec::new();
     let (planned, sequence) = if let [task] = args.task.as_slice() {
         let scorer = task_scorer(&store, &class.name, task, args.baseline)?;
         let request = PlanRequest {
@@ -137,6 +140,7 @@ pub fn run(args: Args) -> anyhow::Result<()> {
                 .collect::<Result<Vec<_>, _>>()
                 .context("resolving the sequence's task models")?,
         )?;
+        task_versions = sequence.models().iter().map(|m| m.version()).collect();
         let request = PlanRequest {
             model: None,
             gripper: &gripper,
@@ -163,18 +167,31 @@ pub fn run(args: Args) -> anyhow::Result<()> {
         )?;
     }
     let task_name = args.task.join(">");
+    let probabilities = plan_calibration::probabilities(
+        &plan_calibration::PlanContext {
+            models: &args.models,
+            class: &class.name,
+            tasks: &args.task,
+            task_versions: &task_versions,
+            factors: sequence.as_ref().map_or(&[][..], |s| s.factors.as_slice()),
+            config: &planner,
+        },
+        &report,
+    )?;
     match (&sequence, args.json) {
-        (None, true) => println!(
-            "{}",
-            serde_json::to_string_pretty(&PlanOutputJson::from(&report.output))?
-        ),
-        (Some(seq), true) => println!(
-            "{}",
-            serde_json::to_string_pretty(&sequence_json(&report, seq, &args.task, p3_floor)?)?
-        ),
-        (None, false) => print_summary(&report, &class.name, &task_name),
+        (None, true) => {
+            let mut value = serde_json::to_value(PlanOutputJson::from(&report.output))?;
+            plan_calibration::add_to_json(&mut value, &probabilities);
+            println!("{}", serde_json::to_string_pretty(&value)?)
+        }
+        (Some(seq), true) => {
+            let mut value = sequence_json(&report, seq, &args.task, p3_floor)?;
+            plan_calibration::add_to_json(&mut value, &probabilities);
+            println!("{}", serde_json::to_string_pretty(&value)?)
+        }
+        (None, false) => print_summary(&report, &class.name, &task_name, &probabilities),
         (Some(seq), false) => {
-            print_summary(&report, &class.name, &task_name);
+            print_summary(&report, &class.name, &task_name, &probabilities);
             for (rank, factors) in seq.factors.iter().enumerate() {
                 let line: Vec<String> = factors
                     .iter()
@@ -256,7 +273,12 @@ fn sequence_json(
     Ok(value)
 }
 
-fn print_summary(report: &PlanReport, class: &str, task: &str) {
+fn print_summary(
+    report: &PlanReport,
+    class: &str,
+    task: &str,
+    probabilities: &plan_calibration::PlanProbabilities,
+) {
     let model = report
         .model
         .as_ref()
@@ -280,6 +302,9 @@ fn print_summary(report: &PlanReport, class: &str, task: &str) {
             t.z,
             g.width_m * 1e3
         );
+        if let Some(e) = probabilities.grasps.get(rank) {
+            println!("      {}", plan_calibration::line(e));
+        }
     }
     if let Some(r) = &report.output.refusal {
         println!("  REFUSED ({}): {}", r.reason.key(), r.message);
@@ -289,6 +314,12 @@ fn print_summary(report: &PlanReport, class: &str, task: &str) {
             "  best grasp found, NOT task-suitable: total {:.3} (p1 {:.3}, p2 {:.3}, p3 {:.3}, p4 {:.3})",
             g.score.total, g.score.p1, g.score.p2, g.score.p3, g.score.p4
         );
+        if let Some(e) = &probabilities.not_task_suitable {
+            println!(
+                "      {} (it holds; it does not suit the task)",
+                plan_calibration::line(e)
+            );
+        }
     }
     if let Some(m) = &report.output.mass {
         let c = m.centre_of_mass;

@@ -102,6 +102,9 @@ pub struct JudgedGrasp {
     pub width_m: f64,
     /// The planner's score (eq. 2 total): what the success calibration maps to a probability.
     pub score: f64,
+    /// Its stability part (P1, P2, P4, `outcomes::stability_score`): what the hold
+    /// calibration maps to the probability that it holds.
+    pub stability: f64,
 }
 
 /// One scene and every model's result on it.
@@ -371,6 +374,7 @@ impl Bench<'_> {
                     world_from_tcp: g.world_from_tcp,
                     width_m: g.width_m,
                     score: g.score.total,
+                    stability: crate::outcomes::stability_score(&g.score),
                 });
             }
             results.push(trial);

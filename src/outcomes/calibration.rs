@@ -1,12 +1,17 @@
-//! Calibrated success probability: isotonic regression (pool-adjacent-violators) of success
-//! (held and task met) on the grasp's score, per (class, task).
+//! Calibrated probabilities: isotonic regression (pool-adjacent-violators) of an outcome on a
+//! score, the expected calibration error, and the file that ships the simulated prior.
+//!
+//! Two calibrations share the machinery (the calibrator that applies them is
+//! [`super::calibrator`]):
+//! - the **success** calibration, per (class, task): eq. 2's total → held *and* task met;
+//! - the **hold** calibration, per class: the planner's stability score (P1, P2, P4 weighed as
+//!   the baseline with P4 weighs them, [`stability_score`]) → held, whatever the task. It is
+//!   what a grasp the planner offers as *not task-suitable* honestly carries: the chance that
+//!   it holds, with suits known to be no.
 //!
 //! The prior is the simulated evaluation's trials (`keygrasp eval --calibration-out`), shipped
-//! as [`CALIBRATION_FILE`] in the model store; real reported outcomes of the model version
-//! that planned are added to it sample for sample, so reports outweigh the prior as they
-//! accumulate. A sequence, which the evaluation does not simulate, takes its first task's
-//! prior. A key with no sample of its own falls back to every key's samples pooled, and says so
-//! in the provenance.
+//! as [`CALIBRATION_FILE`] in the model store. A file written before the hold calibration has
+//! no `hold_samples` and still loads (the hold probability then rests on reports alone).
 
 use super::OutcomeError;
 use serde::{Deserialize, Serialize};
@@ -131,7 +136,41 @@ pub fn expected_calibration_error(predictions: &[(f64, bool)], bins: usize) -> O
     )
 }
 
-/// The shipped prior: simulated trials per `"<class>/<task>"`.
+/// One trial for the hold calibration: the grasp's stability score and whether it held.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct HoldSample {
+    /// [`stability_score`] of the grasp, in [0, 1].
+    pub stability: f64,
+    /// The object stayed in the hand (the judge's verdict, or the robot's report).
+    pub held: bool,
+}
+
+impl HoldSample {
+    /// As the fit takes it (the outcome is `held`).
+    pub fn as_calibration(&self) -> CalibrationSample {
+        CalibrationSample {
+            score: self.stability,
+            success: self.held,
+        }
+    }
+}
+
+/// The stability part of a grasp's score: P1, P2 and P4 weighed as the planner's baseline
+/// with P4 weighs them (eq. 2 without P3: w1 and w2 renormalised, P4 at its weight), with the
+/// planner's **default** weights whatever weights a request chose, so that the hold
+/// calibration's input means one thing for every grasp it was fitted on and applied to.
+pub fn stability_score(score: &crate::grasp::Score) -> f64 {
+    let [w1, w2, _] = crate::grasp::DEFAULT_WEIGHTS;
+    let w4 = crate::grasp::DEFAULT_P4_WEIGHT;
+    let s = (1.0 - w4) * (w1 * score.p1 + w2 * score.p2) / (w1 + w2) + w4 * score.p4;
+    if s.is_finite() {
+        s.clamp(0.0, 1.0)
+    } else {
+        0.0
+    }
+}
+
+/// The shipped prior: simulated trials per `"<class>/<task>"` (success) and per class (hold).
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct CalibrationFile {
@@ -139,17 +178,33 @@ pub struct CalibrationFile {
     pub format: String,
     /// The command that wrote it.
     pub generated_by: String,
-    /// Samples per key.
+    /// What the sections hold, for people reading the file.
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub about: String,
+    /// Success samples per `class/task`: `score` is eq. 2's total, `success` held and task met.
     pub samples: BTreeMap<String, Vec<CalibrationSample>>,
+    /// Hold samples per class (every judged grasp of every model, baselines included).
+    /// Absent from files written before the hold calibration.
+    #[serde(default, skip_serializing_if = "BTreeMap::is_empty")]
+    pub hold_samples: BTreeMap<String, Vec<HoldSample>>,
 }
+
+/// What [`CalibrationFile::about`] says.
+pub const CALIBRATION_ABOUT: &str = "samples: per class/task, one per task-model trial that returned a grasp: score = the grasp's eq. 2 total, success = held and task met (the success calibration). hold_samples: per class, one per judged grasp of every model (baselines included): stability = P1, P2, P4 weighed as the baseline with P4 (default weights), held = the judge's verdict (the hold calibration, for grasps offered as not task-suitable). Each calibration is an isotonic fit of these; reported real outcomes are added at run time.";
 
 impl CalibrationFile {
     /// A file of these samples.
-    pub fn new(generated_by: String, samples: BTreeMap<String, Vec<CalibrationSample>>) -> Self {
+    pub fn new(
+        generated_by: String,
+        samples: BTreeMap<String, Vec<CalibrationSample>>,
+        hold_samples: BTreeMap<String, Vec<HoldSample>>,
+    ) -> Self {
         CalibrationFile {
             format: FORMAT.into(),
             generated_by,
+            about: CALIBRATION_ABOUT.into(),
             samples,
+            hold_samples,
         }
     }
 
@@ -187,118 +242,23 @@ impl CalibrationFile {
                 s.score
             )));
         }
+        if let Some((key, s)) = file.hold_samples.iter().find_map(|(k, v)| {
+            v.iter()
+                .find(|s| !(s.stability.is_finite() && (0.0..=1.0).contains(&s.stability)))
+                .map(|s| (k, s))
+        }) {
+            return Err(OutcomeError::Invalid(format!(
+                "{}: hold samples of {key} have a stability {} outside [0, 1]",
+                path.display(),
+                s.stability
+            )));
+        }
         Ok(Some(file))
     }
 
     /// Writes it atomically.
     pub fn save(&self, path: &Path) -> Result<(), OutcomeError> {
         super::write_json(path, self)
-    }
-}
-
-/// A grasp's calibrated success probability and where it comes from.
-#[derive(Debug, Clone, PartialEq)]
-pub struct SuccessEstimate {
-    /// In [0, 1].
-    pub probability: f64,
-    /// The key whose samples were used (`*` for every key pooled).
-    pub key: String,
-    /// `isotonic`, or `none` when there is no sample at all (then the probability is 0.5,
-    /// the uninformed guess, and the provenance says that nothing stands behind it).
-    pub method: &'static str,
-    /// Simulated samples behind it.
-    pub sim_samples: u64,
-    /// Real reported samples behind it.
-    pub reported_samples: u64,
-    /// The model version whose reports were used.
-    pub model_version: u64,
-}
-
-/// The prior and the real reports, per key.
-#[derive(Debug, Clone, Default)]
-pub struct Calibrator {
-    prior: BTreeMap<String, Vec<CalibrationSample>>,
-    reported: BTreeMap<(String, u64), Vec<CalibrationSample>>,
-}
-
-impl Calibrator {
-    /// A calibrator on the shipped prior (or none).
-    pub fn new(prior: Option<CalibrationFile>) -> Self {
-        Calibrator {
-            prior: prior.map(|f| f.samples).unwrap_or_default(),
-            reported: BTreeMap::new(),
-        }
-    }
-
-    /// Adds a real outcome of `key` (`class/task`) planned by `model_version`.
-    pub fn report(&mut self, key: &str, model_version: u64, sample: CalibrationSample) {
-        self.reported
-            .entry((key.to_string(), model_version))
-            .or_default()
-            .push(sample);
-    }
-
-    /// Simulated samples per key.
-    pub fn prior(&self) -> &BTreeMap<String, Vec<CalibrationSample>> {
-        &self.prior
-    }
-
-    /// Real reported samples per (key, model version).
-    pub fn reported(&self) -> &BTreeMap<(String, u64), Vec<CalibrationSample>> {
-        &self.reported
-    }
-
-    /// The samples a fit for `key` at `model_version` rests on: the prior's, then the
-    /// reports'.
-    pub fn samples(&self, key: &str, model_version: u64) -> Vec<CalibrationSample> {
-        let mut samples = self.prior.get(key).cloned().unwrap_or_default();
-        if let Some(r) = self.reported.get(&(key.to_string(), model_version)) {
-            samples.extend_from_slice(r);
-        }
-        samples
-    }
-
-    /// The success probability of a grasp scoring `score` for `key` (`class/task`, or
-    /// `class/a>b` for a sequence, whose prior is `prior_key`, its first task's).
-    pub fn estimate(
-        &self,
-        key: &str,
-        prior_key: &str,
-        model_version: u64,
-        score: f64,
-    ) -> SuccessEstimate {
-        let reported = self
-            .reported
-            .get(&(key.to_string(), model_version))
-            .map_or(&[][..], |v| v.as_slice());
-        let (used_key, prior): (String, Vec<CalibrationSample>) = match self.prior.get(prior_key) {
-            Some(p) => (key.to_string(), p.clone()),
-            None if !reported.is_empty() => (key.to_string(), Vec::new()),
-            None => (
-                "*".to_string(),
-                self.prior.values().flatten().copied().collect(),
-            ),
-        };
-        let mut samples = prior.clone();
-        samples.extend_from_slice(reported);
-        match IsotonicFit::fit(&samples) {
-            Some(fit) => SuccessEstimate {
-                probability: fit.predict(score),
-                key: used_key,
-                method: "isotonic",
-                sim_samples: prior.len() as u64,
-                reported_samples: reported.len() as u64,
-                model_version,
-            },
-            None => SuccessEstimate {
-                probability: 0.5,
-                key: used_key,
-                method: "none",
-                sim_samples: 0,
-                reported_samples: 0,
-                model_version,
-            },
-        }
     }
 }
 
@@ -336,24 +296,65 @@ mod tests {
     }
 
     #[test]
-    fn reports_move_the_estimate_and_count_apart() {
-        let mut prior = BTreeMap::new();
-        prior.insert("cup/pour".to_string(), vec![s(0.5, false), s(0.6, true)]);
-        let mut c = Calibrator::new(Some(CalibrationFile::new("test".into(), prior)));
-        let before = c.estimate("cup/pour", "cup/pour", 1, 0.55);
-        assert_eq!((before.sim_samples, before.reported_samples), (2, 0));
-        for _ in 0..8 {
-            c.report("cup/pour", 1, s(0.5, true));
-        }
-        let after = c.estimate("cup/pour", "cup/pour", 1, 0.5);
-        assert_eq!(after.reported_samples, 8);
-        assert!(after.probability > 0.8, "{after:?}");
-        // Another version's reports do not count.
-        assert_eq!(
-            c.estimate("cup/pour", "cup/pour", 2, 0.5).reported_samples,
-            0
+    fn a_file_without_hold_samples_loads_and_a_new_one_round_trips() {
+        let dir = tempfile::tempdir().unwrap();
+        let old = dir.path().join("old.json");
+        std::fs::write(
+            &old,
+            r#"{"format": "keygrasp-calibration/1", "generated_by": "keygrasp eval",
+                "samples": {"cup/pour": [{"score": 0.7, "success": true}]}}"#,
+        )
+        .unwrap();
+        let file = CalibrationFile::load(&old).unwrap().unwrap();
+        assert_eq!(file.samples["cup/pour"].len(), 1);
+        assert!(file.hold_samples.is_empty() && file.about.is_empty());
+
+        let mut hold = BTreeMap::new();
+        hold.insert(
+            "cup".to_string(),
+            vec![HoldSample {
+                stability: 0.8,
+                held: true,
+            }],
         );
-        // A key without a prior of its own takes every key's, and says so.
-        assert_eq!(c.estimate("mug/pour", "mug/pour", 1, 0.5).key, "*");
+        let new = CalibrationFile::new("keygrasp eval".into(), file.samples.clone(), hold);
+        let path = dir.path().join("new.json");
+        new.save(&path).unwrap();
+        assert_eq!(CalibrationFile::load(&path).unwrap().unwrap(), new);
+
+        // A stability outside [0, 1] is refused with the key named.
+        let bad = dir.path().join("bad.json");
+        std::fs::write(
+            &bad,
+            r#"{"format": "keygrasp-calibration/1", "generated_by": "x", "samples": {},
+                "hold_samples": {"cup": [{"stability": 1.5, "held": true}]}}"#,
+        )
+        .unwrap();
+        let err = CalibrationFile::load(&bad).unwrap_err().to_string();
+        assert!(err.contains("cup") && err.contains("1.5"), "{err}");
+    }
+
+    #[test]
+    fn stability_weighs_p1_p2_p4_and_ignores_p3() {
+        let score = |p1, p2, p3, p4| crate::grasp::Score {
+            total: 0.0,
+            p1,
+            p2,
+            p3,
+            p4,
+        };
+        assert_eq!(stability_score(&score(1.0, 1.0, 0.0, 1.0)), 1.0);
+        assert_eq!(stability_score(&score(0.0, 0.0, 1.0, 0.0)), 0.0);
+        assert_eq!(
+            stability_score(&score(0.6, 0.5, 0.1, 0.7)),
+            stability_score(&score(0.6, 0.5, 0.9, 0.7))
+        );
+        // Defaults 0.25 / 0.15 (renormalised 0.625 / 0.375) under 1 − 0.2, P4 at 0.2.
+        let s = stability_score(&score(0.8, 0.4, 0.0, 0.5));
+        assert!(
+            (s - (0.8 * (0.625 * 0.8 + 0.375 * 0.4) + 0.2 * 0.5)).abs() < 1e-12,
+            "{s}"
+        );
+        assert_eq!(stability_score(&score(f64::NAN, 0.0, 0.0, 0.0)), 0.0);
     }
 }

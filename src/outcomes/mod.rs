@@ -5,26 +5,33 @@
 //!   atomic discipline (temporary file, fsync, rename, directory fsync), and an index of
 //!   counts per (class, task, model version) that is reconciled with the files at start.
 //! - [`calibration`]: isotonic regression of outcome (held and task met) on the grasp score,
-//!   per (class, task), fitted on the simulated evaluation's trials (the prior shipped in
-//!   `models/calibration.json`) and updated with real reported outcomes. Synthetic outcomes
-//!   are counted and never learned from.
+//!   per (class, task), and of held on the stability score, per class, fitted on the
+//!   simulated evaluation's trials (the prior shipped in `models/calibration.json`);
+//!   [`calibrator`] adds real reported outcomes and gives every returned grasp its
+//!   probability: task grasps, sequences (the product of their tasks) and the grasp offered
+//!   as not task-suitable (held only). Synthetic outcomes are counted and never learned from.
 //! - [`reliability`]: the held-out reliability of a calibration, its expected calibration
 //!   error and its diagram.
 //! - [`proposals`]: a real success may propose its contacts as an exemplar; an admin
 //!   approves (which retrains as an upload does) or rejects it.
 //!
-//! The paper planns open loop; the score of eq. 2 is a ranking, not a probability. Isotonic
+//! The paper plans open loop; the score of eq. 2 is a ranking, not a probability. Isotonic
 //! regression is chosen over Platt scaling because it assumes only that success does not
 //! fall as the score rises, which is what the planner's ranking promises.
 
 pub mod calibration;
+pub mod calibrator;
 pub mod proposals;
 pub mod reliability;
 pub mod store;
 
 pub use calibration::{
-    expected_calibration_error, CalibrationFile, CalibrationSample, Calibrator, IsotonicFit,
-    SuccessEstimate, CALIBRATION_FILE,
+    expected_calibration_error, stability_score, CalibrationFile, CalibrationSample, HoldSample,
+    IsotonicFit, CALIBRATION_FILE,
+};
+pub use calibrator::{
+    calibration_key, task_alone_score, Calibrator, GraspScore, PlanCalibration, SequencePart,
+    SuccessEstimate, SuccessEvent, SEQUENCE_OWN_MIN,
 };
 pub use proposals::{Proposal, ProposalStatus, ProposalStore};
 pub use reliability::{

@@ -44,8 +44,12 @@ pub struct OutcomeRecord {
     pub plan_id: String,
     /// Rank of the executed grasp.
     pub grasp_rank: u32,
-    /// The grasp's score (eq. 2 total) when planned: the calibration's input.
+    /// The grasp's score (eq. 2 total) when planned: the success calibration's input.
     pub score: f64,
+    /// Its stability part (`outcomes::stability_score`) when planned: the hold calibration's
+    /// input. Absent from records stored before the hold calibration (they do not teach it).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub stability: Option<f64>,
     /// The success probability the server gave the grasp when it planned it.
     pub predicted_success: f64,
     /// The object stayed in the hand.

@@ -131,6 +131,9 @@ pub struct PlannedGrasps {
     pub conflict: Option<crate::task_model::TaskConflict>,
     /// Per returned grasp (rank order): its calibrated success probability.
     pub success: Vec<crate::outcomes::SuccessEstimate>,
+    /// The grasp offered as not task-suitable: its calibrated probability of holding (event
+    /// `held`).
+    pub not_task_suitable_success: Option<crate::outcomes::SuccessEstimate>,
 }
 
 /// `ReportOutcome`.

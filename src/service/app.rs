@@ -27,10 +27,12 @@ use std::time::{Duration, Instant};
 use tokio::sync::watch;
 
 mod admin;
+mod calibration;
 mod fuse;
 mod learning;
 mod planning;
 
+pub use calibration::HoldCalibrationView;
 pub use learning::{calibration_key, Learning};
 
 /// Success counts of one model, for the dashboard.
@@ -349,7 +351,7 @@ impl App {
                 req.grasp_rank, plan.grasps, plan.plan_id
             )));
         }
-        let (score, predicted_success, contacts_m) = plan
+        let detail = plan
             .grasp_details
             .get(req.grasp_rank as usize - 1)
             .cloned()
@@ -364,14 +366,15 @@ impl App {
             },
             plan_id: plan.plan_id.clone(),
             grasp_rank: req.grasp_rank,
-            score,
-            predicted_success,
+            score: detail.score,
+            stability: Some(detail.stability),
+            predicted_success: detail.predicted_success,
             held: req.held,
             task_met: req.task_met,
             synthetic: req.synthetic,
             note: req.note.clone(),
             reported_unix_s: crate::outcomes::unix_now_s(),
-            contacts_m,
+            contacts_m: detail.contacts_m,
             keypoints_m: plan.keypoints_m.clone(),
         };
         let stored_key = record.key.clone();

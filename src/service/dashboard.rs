@@ -167,6 +167,45 @@ fn calibration_section(app: &App, html: &mut String) {
             let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
         }
     }
+    hold_calibration_section(app, html);
+}
+
+/// Per class: the hold calibration (stability score → held) that a grasp offered as not
+/// task-suitable carries instead of a success probability.
+fn hold_calibration_section(app: &App, html: &mut String) {
+    html.push_str("<h3>Hold calibration (isotonic, per class)</h3>");
+    html.push_str("<p class=\"muted\">The probability that a grasp holds, whatever the task: what the grasp offered as not task-suitable carries (outcome <code>held</code>). Fitted on the stability score (P1, P2, P4) of every judged grasp of the evaluation, plus every real report of the class. A task sequence's probability is the product of its tasks' calibrations.</p>");
+    match app.hold_calibration_views() {
+        Ok(views) => {
+            html.push_str("<div class=\"plans\">");
+            for v in views {
+                let ece = v
+                    .held_out_ece
+                    .map_or("–".to_string(), |e| format!("{e:.3}"));
+                let _ = write!(
+                    html,
+                    "<div class=\"plan\"><b>{}</b> (held)<br>{} sim · {} reported · ECE {}<br>",
+                    escape(&v.class),
+                    v.sim_samples,
+                    v.reported_samples,
+                    ece
+                );
+                if v.sim_samples + v.reported_samples >= 2 {
+                    let _ = write!(
+                        html,
+                        "<img src=\"/v1/hold-calibration/{}/reliability.png\" alt=\"hold reliability of {}\">",
+                        escape(&v.class),
+                        escape(&v.class)
+                    );
+                }
+                html.push_str("</div>");
+            }
+            html.push_str("</div>");
+        }
+        Err(err) => {
+            let _ = write!(html, "<p class=\"muted\">{}</p>", escape(&err.to_string()));
+        }
+    }
 }
 
 fn plans_section(app: &App, show_plans: bool, html: &mut String) {

@@ -50,9 +50,14 @@ pub fn router(app: Arc<App>) -> Router {
             axum::routing::post(learning::reject_proposal),
         )
         .route("/v1/outcomes", get(learning::list_outcomes))
+        .route("/v1/calibration", get(learning::calibration_summary))
         .route(
             "/v1/calibration/{class}/{task}/reliability.png",
             get(learning::reliability_png),
+        )
+        .route(
+            "/v1/hold-calibration/{class}/reliability.png",
+            get(learning::hold_reliability_png),
         )
         .layer(DefaultBodyLimit::max(limit))
         .layer(middleware::from_fn(observe))
@@ -94,8 +99,12 @@ fn route_label(path: &str) -> &'static str {
         "/v1/proposals/{id}/approve" => "/v1/proposals/{id}/approve",
         "/v1/proposals/{id}/reject" => "/v1/proposals/{id}/reject",
         "/v1/outcomes" => "/v1/outcomes",
+        "/v1/calibration" => "/v1/calibration",
         "/v1/calibration/{class}/{task}/reliability.png" => {
             "/v1/calibration/{class}/{task}/reliability.png"
+        }
+        "/v1/hold-calibration/{class}/reliability.png" => {
+            "/v1/hold-calibration/{class}/reliability.png"
         }
         _ => "other",
     }

@@ -1,6 +1,6 @@
 //! The REST side of outcomes that teach: exemplar proposals (list, approve, reject, with the
-//! admin token), stored outcome counts, and the reliability diagram of a model's success
-//! calibration. Like the rest of `http`, each handler converts and calls one `App` method.
+//! admin token), stored outcome counts, the calibrations behind every grasp's probability
+//! (success per model, hold per class) and their reliability diagrams. Like the rest of `http`, each handler converts and calls one `App` method.
 
 use super::app::App;
 use super::errors::ServiceError;
@@ -92,4 +92,54 @@ pub async fn reliability_png(
 ) -> Result<Response, ServiceError> {
     let png = app.reliability_png(&class, &task)?;
     Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// `GET /v1/hold-calibration/{class}/reliability.png`.
+pub async fn hold_reliability_png(
+    State(app): State<Arc<App>>,
+    Path(class): Path<String>,
+) -> Result<Response, ServiceError> {
+    let png = app.hold_reliability_png(&class)?;
+    Ok(([(header::CONTENT_TYPE, "image/png")], png).into_response())
+}
+
+/// `GET /v1/calibration`: what stands behind every grasp's probability.
+pub async fn calibration_summary(
+    State(app): State<Arc<App>>,
+) -> Result<Json<serde_json::Value>, ServiceError> {
+    let success: Vec<serde_json::Value> = app
+        .calibration_views()?
+        .iter()
+        .map(|v| {
+            serde_json::json!({
+                "key": v.key,
+                "outcome": crate::outcomes::SuccessEvent::HeldAndTaskMet.key(),
+                "model_version": v.model_version,
+                "sim_samples": v.sim_samples,
+                "reported_samples": v.reported_samples,
+                "held_out_ece": v.held_out_ece,
+            })
+        })
+        .collect();
+    let hold: Vec<serde_json::Value> = app
+        .hold_calibration_views()?
+        .iter()
+        .map(|v| {
+            serde_json::json!({
+                "class": v.class,
+                "outcome": crate::outcomes::SuccessEvent::Held.key(),
+                "sim_samples": v.sim_samples,
+                "reported_samples": v.reported_samples,
+                "held_out_ece": v.held_out_ece,
+            })
+        })
+        .collect();
+    Ok(Json(serde_json::json!({
+        "success": success,
+        "hold": hold,
+        "sequence": {
+            "method": "product_of_tasks",
+            "own_calibration_from_reports": crate::outcomes::SEQUENCE_OWN_MIN,
+        },
+    })))
 }

@@ -43,7 +43,7 @@ pub const RPCS: [&str; 6] = [
 ];
 
 /// Every HTTP route pattern, as the `route` label names it (`other` for unknown paths).
-pub const HTTP_ROUTES: [&str; 17] = [
+pub const HTTP_ROUTES: [&str; 19] = [
     "/",
     "/plans/{plan_id}/heatmap.png",
     "/plans/{plan_id}/surface.ply",
@@ -59,7 +59,9 @@ pub const HTTP_ROUTES: [&str; 17] = [
     "/v1/proposals/{id}/approve",
     "/v1/proposals/{id}/reject",
     "/v1/outcomes",
+    "/v1/calibration",
     "/v1/calibration/{class}/{task}/reliability.png",
+    "/v1/hold-calibration/{class}/reliability.png",
     "other",
 ];
 

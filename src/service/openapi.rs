@@ -59,6 +59,28 @@ pub fn document() -> Value {
                         "model_version": { "type": ["integer", "null"], "description": "the retrained model's version, once approved" }
                     }
                 },
+                "Calibrations": {
+                    "type": "object",
+                    "description": "What stands behind success_probability. On gRPC each Grasp carries the same as CalibrationProvenance: key, method (isotonic, product_of_tasks, none), sim_samples, reported_samples, model_version, outcome (held_and_task_met for task grasps, held for the response's not_task_suitable grasp), calibrated_score and, for a sequence, parts (one per task).",
+                    "properties": {
+                        "success": { "type": "array", "items": { "type": "object", "properties": {
+                            "key": { "type": "string", "description": "class/task" },
+                            "outcome": { "type": "string", "enum": ["held_and_task_met"] },
+                            "model_version": { "type": "integer" },
+                            "sim_samples": { "type": "integer" },
+                            "reported_samples": { "type": "integer", "description": "real outcomes of this model version" },
+                            "held_out_ece": { "type": ["number", "null"], "description": "10 fixed bins, held-out half" } } } },
+                        "hold": { "type": "array", "items": { "type": "object", "properties": {
+                            "class": { "type": "string" },
+                            "outcome": { "type": "string", "enum": ["held"] },
+                            "sim_samples": { "type": "integer" },
+                            "reported_samples": { "type": "integer", "description": "real outcomes of every task and version" },
+                            "held_out_ece": { "type": ["number", "null"] } } } },
+                        "sequence": { "type": "object", "properties": {
+                            "method": { "type": "string", "description": "product_of_tasks: the product of each task's calibrated probability, assuming independence" },
+                            "own_calibration_from_reports": { "type": "integer", "description": "real reports of a sequence from which its own isotonic fit replaces the product" } } }
+                    }
+                },
                 "OutcomeCounts": {
                     "type": "object",
                     "properties": {
@@ -146,7 +168,16 @@ pub fn document() -> Value {
                     { "name": "class", "in": "path", "required": true, "schema": { "type": "string" } },
                     { "name": "task", "in": "path", "required": true, "schema": { "type": "string" } }
                 ],
-                "responses": { "200": { "description": "PNG", "content": { "image/png": {} } }, "404": error_response("unknown model, or too few samples") } } }
+                "responses": { "200": { "description": "PNG", "content": { "image/png": {} } }, "404": error_response("unknown model, or too few samples") } } },
+            "/v1/hold-calibration/{class}/reliability.png": { "get": {
+                "summary": "Reliability diagram of the class's hold calibration (stability score → held; the probability a grasp offered as not task-suitable carries), held-out half, 10 bins",
+                "parameters": [
+                    { "name": "class", "in": "path", "required": true, "schema": { "type": "string" } }
+                ],
+                "responses": { "200": { "description": "PNG", "content": { "image/png": {} } }, "404": error_response("too few samples") } } },
+            "/v1/calibration": { "get": {
+                "summary": "The calibrations behind every grasp's success_probability: success per model (held and task met), hold per class (held), and how sequences are calibrated",
+                "responses": { "200": { "description": "calibrations", "content": { "application/json": { "schema": { "$ref": "#/components/schemas/Calibrations" } } } } } } }
         }
     })
 }

@@ -20,12 +20,24 @@ pub struct PlanSummary {
     pub grasps: usize,
     /// The tasks planned for, in order (one for a single task).
     pub tasks: Vec<String>,
-    /// Per returned grasp (rank order): its score total, the success probability given
-    /// and its contacts, world frame, metres, so an outcome can be calibrated and proposed
-    /// as an exemplar.
-    pub grasp_details: Vec<(f64, f64, Vec<[f64; 3]>)>,
+    /// Per returned grasp (rank order): what an outcome of it is calibrated and proposed
+    /// with.
+    pub grasp_details: Vec<GraspDetail>,
     /// The keypoints the plan used, world frame, metres.
     pub keypoints_m: std::collections::BTreeMap<String, [f64; 3]>,
+}
+
+/// A returned grasp as its outcome needs it.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct GraspDetail {
+    /// Eq. 2's total (the success calibration's input).
+    pub score: f64,
+    /// The stability score (the hold calibration's input).
+    pub stability: f64,
+    /// The success probability given.
+    pub predicted_success: f64,
+    /// Its contacts, world frame, metres.
+    pub contacts_m: Vec<[f64; 3]>,
 }
 
 /// What the robot reported after executing a grasp.

@@ -1,11 +1,14 @@
 //! Outcomes that teach, on the service: the durable outcome store, the calibrator that gives
-//! every returned grasp its success probability, and the exemplar proposals an admin decides.
+//! every returned grasp its success probability (a task grasp's, a sequence's, and the hold
+//! probability of a grasp offered as not task-suitable), and the exemplar proposals an admin
+//! decides.
 //! The core lives in `crate::outcomes`; this file holds the locks and the service's errors.
 
 use super::App;
 use crate::outcomes::{
-    CalibrationFile, CalibrationSample, Calibrator, OutcomeError, OutcomeKey, OutcomeRecord,
-    OutcomeStore, Proposal, ProposalStatus, ProposalStore, SuccessEstimate, CALIBRATION_FILE,
+    CalibrationFile, CalibrationSample, Calibrator, GraspScore, HoldSample, OutcomeError,
+    OutcomeKey, OutcomeRecord, OutcomeStore, PlanCalibration, Proposal, ProposalStatus,
+    ProposalStore, SuccessEstimate, CALIBRATION_FILE,
 };
 use crate::service::errors::ServiceError;
 use crate::service::sessions::lock;
@@ -37,16 +40,12 @@ impl Learning {
         if prior.is_none() {
             tracing::warn!("no {CALIBRATION_FILE} in the model store: success probabilities rest on reported outcomes only");
         }
+        if prior.as_ref().is_some_and(|p| p.hold_samples.is_empty()) {
+            tracing::warn!("{CALIBRATION_FILE} has no hold samples (written before the hold calibration): a not-task-suitable grasp's hold probability rests on reported outcomes only");
+        }
         let mut calibrator = Calibrator::new(prior);
         for r in store.records().iter().filter(|r| !r.synthetic) {
-            calibrator.report(
-                &calibration_key(&r.key.class, &r.key.task),
-                r.key.model_version,
-                CalibrationSample {
-                    score: r.score,
-                    success: r.success(),
-                },
-            );
+            teach(&mut calibrator, r);
         }
         Ok(Learning {
             store,
@@ -56,9 +55,31 @@ impl Learning {
     }
 }
 
+/// Adds a real record to both calibrations: its success to its key's, its hold verdict (when
+/// the record has the stability it was planned with) to its class's.
+fn teach(calibrator: &mut Calibrator, r: &OutcomeRecord) {
+    calibrator.report(
+        &calibration_key(&r.key.class, &r.key.task),
+        r.key.model_version,
+        CalibrationSample {
+            score: r.score,
+            success: r.success(),
+        },
+    );
+    if let Some(stability) = r.stability {
+        calibrator.report_hold(
+            &r.key.class,
+            HoldSample {
+                stability,
+                held: r.held,
+            },
+        );
+    }
+}
+
 /// `class/task` (or `class/a>b` for a sequence).
 pub fn calibration_key(class: &str, task: &str) -> String {
-    format!("{class}/{task}")
+    crate::outcomes::calibration_key(class, task)
 }
 
 impl App {
@@ -71,26 +92,27 @@ impl App {
         }
     }
 
-    /// The success probability of each score for a plan of `tasks` on `class` by a model of
-    /// `model_version`.
+    /// The success probability of each returned grasp of `plan` (see
+    /// `Calibrator::estimate_grasps`).
     pub fn success_estimates(
         &self,
-        class: &str,
-        tasks: &[String],
-        model_version: u64,
-        scores: &[f64],
+        plan: &PlanCalibration<'_>,
+        grasps: &[GraspScore],
     ) -> Result<Vec<SuccessEstimate>, ServiceError> {
-        let learning = self.learning()?;
-        let key = calibration_key(class, &tasks.join(">"));
-        let prior_key = calibration_key(class, tasks.first().map_or("", |t| t.as_str()));
-        Ok(scores
-            .iter()
-            .map(|&s| {
-                learning
-                    .calibrator
-                    .estimate(&key, &prior_key, model_version, s)
-            })
-            .collect())
+        Ok(self.learning()?.calibrator.estimate_grasps(plan, grasps))
+    }
+
+    /// The probability that a grasp of `class` with this score holds (the class's hold
+    /// calibration on its stability part): what a grasp offered as not task-suitable carries.
+    pub fn hold_estimate(
+        &self,
+        class: &str,
+        score: &crate::grasp::Score,
+    ) -> Result<SuccessEstimate, ServiceError> {
+        Ok(self
+            .learning()?
+            .calibrator
+            .estimate_hold(class, crate::outcomes::stability_score(score)))
     }
 
     /// Stores an outcome durably; a real one updates the calibration, and may propose its
@@ -117,14 +139,7 @@ impl App {
             .append(record.clone())
             .map_err(outcome_error)?;
         if !record.synthetic {
-            learning.calibrator.report(
-                &calibration_key(&record.key.class, &record.key.task),
-                record.key.model_version,
-                CalibrationSample {
-                    score: record.score,
-                    success: record.success(),
-                },
-            );
+            teach(&mut learning.calibrator, &record);
         }
         let proposal_id = if propose {
             let exemplar = Exemplar {

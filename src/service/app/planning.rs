@@ -4,6 +4,7 @@
 use super::{App, RecentPlan};
 use crate::grasp::{Gripper, PlannerConfig};
 use crate::keypoints::ClassDef;
+use crate::outcomes::{GraspScore, PlanCalibration};
 use crate::pipeline::{plan_sequence, PlanRequest, SessionPlan, TaskScorer};
 use crate::robot::Reachability;
 use crate::service::api::{check_len, echo, PlanGrasps, PlannedGrasps, MAX_NAME_LEN};
@@ -11,7 +12,7 @@ use crate::service::artefacts;
 use crate::service::config::ArtefactPolicy;
 use crate::service::errors::ServiceError;
 use crate::service::metrics;
-use crate::service::session::{PlanSummary, Session};
+use crate::service::session::{GraspDetail, PlanSummary, Session};
 use crate::service::sessions::lock;
 use crate::task_model::{ResolvedModel, TaskSequence};
 use std::sync::{Arc, Mutex};
@@ -117,6 +118,10 @@ impl App {
         // The registry as it is now: an upload during this plan does not change it.
         let registry = models.registry();
         let mut sequence_parts = None;
+        // The weight of P3 in the total: a sequence's calibration takes each task's factor
+        // in its place (see `App::success_estimates`).
+        let w3_effective = (1.0 - config.p4_weight) * config.weights[2];
+        let mut task_versions = Vec::new();
         let plan = if req.tasks.is_empty() {
             let resolved: Option<ResolvedModel> = if config.baseline {
                 // The baseline ignores the model, but reports its scores when there is one.
@@ -138,6 +143,7 @@ impl App {
                     .map(|t| registry.resolve(&class.name, t))
                     .collect::<Result<Vec<_>, _>>()?,
             )?;
+            task_versions = sequence.models().iter().map(|m| m.version()).collect();
             let request = PlanRequest {
                 model: None,
                 gripper: &gripper,
@@ -153,8 +159,22 @@ impl App {
             ));
             planned.plan
         };
-        let mut planned =
-            self.record(&mut session, req, plan.report.clone(), &plan, &class.name)?;
+        let factors: &[Vec<crate::task_model::TaskFactor>] = sequence_parts
+            .as_ref()
+            .map_or(&[][..], |(factors, _, _)| factors.as_slice());
+        let calibration = SequenceCalibration {
+            task_versions: &task_versions,
+            w3_effective,
+            factors,
+        };
+        let mut planned = self.record(
+            &mut session,
+            req,
+            plan.report.clone(),
+            &plan,
+            &class.name,
+            &calibration,
+        )?;
         if let Some((factors, apart, conflict)) = sequence_parts {
             planned.task_factors = factors;
             planned.not_task_suitable_factors = apart;
@@ -165,8 +185,9 @@ impl App {
         Ok(planned)
     }
 
-    /// Gives the plan an id and its grasps their success probabilities, keeps its summary
-    /// in the session and counts it.
+    /// Gives the plan an id and its grasps their success probabilities (the grasp offered
+    /// as not task-suitable: its hold probability), keeps its summary in the session and
+    /// counts it.
     fn record(
         &self,
         session: &mut Session,
@@ -174,6 +195,7 @@ impl App {
         report: crate::pipeline::PlanReport,
         plan: &SessionPlan,
         class: &str,
+        calibration: &SequenceCalibration<'_>,
     ) -> Result<PlannedGrasps, ServiceError> {
         for (stage, ms) in report.timings.stages() {
             metrics::stage_ms(stage, ms);
@@ -189,10 +211,36 @@ impl App {
         };
         metrics::plan(mode, &label);
         let tasks = req.task_list();
-        let scores: Vec<f64> = report.output.grasps.iter().map(|g| g.score.total).collect();
+        let inputs: Vec<GraspScore> = report
+            .output
+            .grasps
+            .iter()
+            .enumerate()
+            .map(|(i, g)| GraspScore {
+                total: g.score.total,
+                p3: g.score.p3,
+                factors: calibration
+                    .factors
+                    .get(i)
+                    .map_or_else(Vec::new, |f| f.iter().map(|f| f.factor).collect()),
+            })
+            .collect();
         // The baseline's score has no task term; its outcomes are counted under "baseline"
         // and its probability comes from the same (class, task) calibration.
-        let success = self.success_estimates(class, &tasks, model_version, &scores)?;
+        let success = self.success_estimates(
+            &PlanCalibration {
+                class,
+                tasks: &tasks,
+                model_version,
+                task_versions: calibration.task_versions,
+                w3_effective: calibration.w3_effective,
+            },
+            &inputs,
+        )?;
+        let not_task_suitable_success = match &report.output.not_task_suitable {
+            Some(g) => Some(self.hold_estimate(class, &g.score)?),
+            None => None,
+        };
         let plan_id = new_plan_id();
         let point = |p: &crate::geometry::Point3| [p.x, p.y, p.z];
         session.plans.push(PlanSummary {
@@ -211,12 +259,11 @@ impl App {
                 .grasps
                 .iter()
                 .zip(&success)
-                .map(|(g, s)| {
-                    (
-                        g.score.total,
-                        s.probability,
-                        g.contacts.iter().map(|c| point(&c.point)).collect(),
-                    )
+                .map(|(g, s)| GraspDetail {
+                    score: g.score.total,
+                    stability: crate::outcomes::stability_score(&g.score),
+                    predicted_success: s.probability,
+                    contacts_m: g.contacts.iter().map(|c| point(&c.point)).collect(),
                 })
                 .collect(),
             keypoints_m: report
@@ -236,6 +283,7 @@ impl App {
             not_task_suitable_factors: Vec::new(),
             conflict: None,
             success,
+            not_task_suitable_success,
         })
     }
 
@@ -279,6 +327,14 @@ impl App {
             surface_ply,
         });
     }
+}
+
+/// What a sequence's calibration needs beyond the plan: each task's model version, the
+/// weight of P3 in the total, and each grasp's per-task factors (all empty for one task).
+struct SequenceCalibration<'a> {
+    task_versions: &'a [u64],
+    w3_effective: f64,
+    factors: &'a [Vec<crate::task_model::TaskFactor>],
 }
 
 /// 128 random bits as hex from the OS-seeded generator: under the capability policy a plan

@@ -194,13 +194,7 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
                 grasp.task_factors = factors_to_pb(planned.task_factors.get(i));
                 if let Some(s) = planned.success.get(i) {
                     grasp.success_probability = s.probability;
-                    grasp.calibration = Some(pb::CalibrationProvenance {
-                        key: s.key.clone(),
-                        method: s.method.to_string(),
-                        sim_samples: s.sim_samples,
-                        reported_samples: s.reported_samples,
-                        model_version: s.model_version,
-                    });
+                    grasp.calibration = Some(provenance_to_pb(s));
                 }
                 grasp
             })
@@ -239,8 +233,28 @@ pub fn plan_response_to_pb(planned: &PlannedGrasps) -> pb::PlanGraspResponse {
     };
     if let Some(grasp) = response.not_task_suitable.as_mut() {
         grasp.task_factors = factors_to_pb(Some(&planned.not_task_suitable_factors));
+        // Its probability is of holding only (outcome "held"): it does not suit the task.
+        if let Some(s) = &planned.not_task_suitable_success {
+            grasp.success_probability = s.probability;
+            grasp.calibration = Some(provenance_to_pb(s));
+        }
     }
     response
+}
+
+/// A calibrated probability's provenance on the wire (a sequence's parts nested).
+pub fn provenance_to_pb(s: &crate::outcomes::SuccessEstimate) -> pb::CalibrationProvenance {
+    pb::CalibrationProvenance {
+        key: s.key.clone(),
+        method: s.method.to_string(),
+        sim_samples: s.sim_samples,
+        reported_samples: s.reported_samples,
+        model_version: s.model_version,
+        outcome: s.event.key().to_string(),
+        calibrated_score: s.score,
+        parts: s.parts.iter().map(provenance_to_pb).collect(),
+        probability: s.probability,
+    }
 }
 
 fn factors_to_pb(factors: Option<&Vec<crate::task_model::TaskFactor>>) -> Vec<pb::TaskFactor> {
@@ -348,6 +362,9 @@ pub fn refusal_fields(output: &crate::grasp::PlanOutput) -> pb::PlanGraspRespons
         ..Default::default()
     }
 }
+
+#[cfg(test)]
+mod calibration_tests;
 
 #[cfg(test)]
 mod tests {
