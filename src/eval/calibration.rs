@@ -61,7 +61,7 @@ impl KeyReliability {
         } else if self.ece <= self.noise_p95 {
             "within noise"
         } else {
-            "miscalibrated"
+            "above noise"
         }
     }
 }
@@ -253,7 +253,7 @@ impl CalibrationReport {
     pub fn markdown(&self) -> String {
         let mut md = String::from("# Calibrations (held-out half)\n\n");
         md.push_str(&format!(
-            "Each key's samples are split by order (even fit, odd judged). A key's ECE over few predictions is mostly noise: the column beside it is the ECE that perfectly calibrated predictions of the same values would show (mean and 95th percentile of {NOISE_DRAWS} draws); \"within noise\" means no evidence of miscalibration, \"too few to judge\" fewer than {FEW_HELD_OUT} held-out predictions. Task-model trials without a grasp (no sample): {}.\n\n",
+            "Each key's samples are split by order (even fit, odd judged). A key's ECE over few predictions is mostly noise: the column beside it is the ECE that perfectly calibrated predictions of the same values would show (mean and 95th percentile of {NOISE_DRAWS} draws); \"within noise\" means no evidence of miscalibration, \"above noise\" that the calibration is off by more than chance explains (a fit of 1.0 above a held-out failure is), \"too few to judge\" fewer than {FEW_HELD_OUT} held-out predictions. Task-model trials without a grasp (no sample): {}.\n\n",
             self.no_grasp
         ));
         md.push_str("## Success (held and task met), per class/task, on eq. 2's total\n\n");
@@ -382,13 +382,13 @@ mod tests {
                 .collect(),
         );
         let r = reliability(&wrong);
-        assert_eq!(r.per_key["bad/task"].note(), "miscalibrated");
+        assert_eq!(r.per_key["bad/task"].note(), "above noise");
         let md = CalibrationReport {
             no_grasp: 0,
             success: r.clone(),
             hold: r,
         }
         .markdown();
-        assert!(md.contains("| bad/task | 200 | 100 |") && md.contains("miscalibrated"));
+        assert!(md.contains("| bad/task | 200 | 100 |") && md.contains("above noise"));
     }
 }
