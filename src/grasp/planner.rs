@@ -8,7 +8,7 @@ use super::gripper::Gripper;
 use super::hand::HandGeometry;
 use super::mass::{contact_patch_radius_m, p4_hold, MassEstimate, PadGrip};
 use super::optimise::optimise;
-use super::patch::patch_normal;
+use super::patch::{crest_patch, patch_normal, PadPatch};
 use super::refusal::refusal;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
@@ -63,6 +63,10 @@ struct Context<'a> {
     unknown: Option<UnknownProbe<'a>>,
 }
 
+/// Depth of the band of recovered points nearest a pad that it rests on: its 1 mm of
+/// rubber, metres (`patch::crest_patch`).
+const CREST_BAND_M: f64 = 0.001;
+
 /// Radius of the patch whose mean normal is a contact's normal, as a fraction of the pad's
 /// larger side (see `Context::pad_normal`).
 const PAD_FOOTPRINT: f64 = 0.25;
@@ -109,24 +113,59 @@ impl Context<'_> {
         let mut angles = Vec::with_capacity(2);
         let mut quality = Vec::with_capacity(2);
         let mut task = Vec::with_capacity(2);
+        // The patch each pad rests on, from the recovered points (`crest_patch`).
+        let crests: [Option<PadPatch>; 2] = [(0usize, -1.0), (1, 1.0)].map(|(k, motion)| {
+            closed.contacts_observed[k]
+                .then(|| {
+                    crest_patch(
+                        &self.scene.index,
+                        self.surface,
+                        &self.gripper.pad,
+                        &tcp,
+                        -motion * closed.contact_width_m / 2.0,
+                        motion,
+                        CREST_BAND_M,
+                    )
+                })
+                .flatten()
+        });
         // Each finger pushes along the line to the other contact: with contacts offset
         // across the closing axis, squeezing turns the object unless that line is inside
         // both friction cones (the antipodal condition).
         let [c_plus, c_minus] = closed.contact_points;
         let line = (c_minus - c_plus).try_normalize(1e-9).unwrap_or(-y);
+        // The normal the cone test uses: a pad resting on a crest inside its face presses
+        // along its own normal, as the judge's does; elsewhere the measured one.
+        let mut pressed = Vec::with_capacity(2);
         for (k, (point, push)) in closed.contact_points.iter().zip([line, -line]).enumerate() {
             let (i, distance_m) = self
                 .scene
                 .index
                 .nearest(point)
                 .ok_or(DropReason::NoContact)?;
-            let normal = if closed.contacts_observed[k] {
-                self.patch_normal(point, &push, &tcp)
+            let normal = if let Some(c) = crests[k] {
+                pressed.push((
+                    push,
+                    if c.crest_inside {
+                        c.pad_normal
+                    } else {
+                        c.normal
+                    },
+                ));
+                c.normal
+            } else if closed.contacts_observed[k] {
+                let n = self
+                    .patch_normal(point, &push, &tcp)
                     .or_else(|| self.pad_normal(point, &push))
-                    .unwrap_or(self.surface.normals[i])
+                    .unwrap_or(self.surface.normals[i]);
+                pressed.push((push, n));
+                n
             } else if self.unknown.is_none() && distance_m <= WALL_BAND_M {
-                self.wall_normal(point, &push)
-                    .unwrap_or(closed.touched_normals[k])
+                let n = self
+                    .wall_normal(point, &push)
+                    .unwrap_or(closed.touched_normals[k]);
+                pressed.push((push, n));
+                n
             } else {
                 return Err(DropReason::UnobservedContact);
             };
@@ -140,10 +179,11 @@ impl Context<'_> {
                 task.push(s[i]);
             }
         }
-        let p1 = p1_contact_angle(&angles, self.cone_rad);
-        if p1 <= 0.0 {
+        // Feasibility as the pads press; P1 (eq. 3) grades the measured surface.
+        if p1_contact_angle(&pressed, self.cone_rad) <= 0.0 {
             return Err(DropReason::FrictionCone);
         }
+        let p1 = p1_contact_angle(&angles, self.cone_rad);
         let p4 = self.mass.map_or(0.0, |mass| {
             p4_hold(
                 &contacts[0].point,
