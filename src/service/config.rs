@@ -425,8 +425,10 @@ mod tests {
         assert_eq!(named.replica().id, "cell-7");
         assert_eq!(named.replica().address, "kg-1.keygrasp:50051");
         for bad in ["", "a b", "caf\u{e9}"] {
-            let mut config = ServiceConfig::default();
-            config.replica_id = Some(bad.into());
+            let config = ServiceConfig {
+                replica_id: Some(bad.into()),
+                ..ServiceConfig::default()
+            };
             assert!(config.validate().is_err(), "{bad:?} accepted");
         }
     }
