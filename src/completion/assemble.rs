@@ -1,9 +1,7 @@
 //! Collects predicted triangles: keeps those that add surface where nothing is yet (observed
-//! or predicted), above the support plane, outside observed free space and not facing into
-//! observed matter ([`super::facing`]); then samples the completed points with their
-//! uncertainty.
+//! or predicted), above the support plane and outside observed free space; then samples the
+//! completed points with their uncertainty.
 
-use super::facing::{outward_normal, ObservedFacing};
 use super::{CompletionConfig, FreeSpace};
 use crate::geometry::neighbours::PointIndex;
 use crate::geometry::variation::surface_variation;
@@ -233,7 +231,6 @@ pub(super) struct Assembler<'a> {
     occupancy: Occupancy,
     support: Option<&'a Plane>,
     free_space: Option<&'a dyn FreeSpace>,
-    facing: ObservedFacing,
     vertices: Vec<Point3>,
     triangles: Vec<[u32; 3]>,
     /// Median edge length of the observed mesh, metres: the scale of "nearby".
@@ -266,7 +263,6 @@ impl<'a> Assembler<'a> {
             occupancy,
             support,
             free_space,
-            facing: ObservedFacing::new(observed),
             vertices: Vec::new(),
             triangles: Vec::new(),
             edge_m,
@@ -305,7 +301,6 @@ impl<'a> Assembler<'a> {
                     && above()
                     && !self.occupancy.covered_by_points(&centroid)
                     && !free()
-                    && outward_normal(tri).is_some_and(|n| !self.facing.contradicts(&centroid, &n))
             })
             .collect();
         for tri in &keep {

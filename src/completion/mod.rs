@@ -27,14 +27,12 @@
 //! A predicted triangle is kept only where nothing observed or already predicted lies within
 //! `covered_factor` × the observed mesh's median edge, and outside observed free space
 //! ([`FreeSpace`], which the fused grid's `SpaceMap` implements): a prediction a camera ray
-//! passed through contradicts a measurement. Nor is one kept whose outside is met, within
-//! 12 mm along its normal, by observed surface facing the same way (`facing`). Completed points carry the
+//! passed through contradicts a measurement. Completed points carry the
 //! flag `PointOrigin::Completed` and an uncertainty `c_i` from `0.5 c_max` next to observed
 //! surface to `0.9 c_max` at [`CompletionConfig::saturation_distance_m`] and beyond, so P2
 //! (eq. 4) discounts them without zeroing them.
 
 mod assemble;
-mod facing;
 pub mod metrics;
 mod mirror;
 mod revolution;
