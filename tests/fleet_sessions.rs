@@ -12,6 +12,7 @@
 //! Every wait polls with a generous deadline; no time is asserted.
 
 mod pg_common;
+mod service_common;
 mod spawned;
 
 use keygrasp::service::proto::v1 as pb;
@@ -84,33 +85,12 @@ async fn close(client: &mut GraspPlannerClient<Channel>, id: &str) -> Result<(),
         .map(|_| ())
 }
 
-fn frames() -> Vec<pb::Frame> {
-    let spec = keygrasp::sim::SceneSpec {
-        class: "cup".into(),
-        instance: 1,
-        seed: 3,
-        yaw_rad: 0.3,
-        scale: 1.0,
-    };
-    let render = keygrasp::sim::RenderConfig {
-        intrinsics: keygrasp::camera::Intrinsics::d415_at_width(320),
-        ..keygrasp::sim::RenderConfig::default()
-    };
-    let scene = keygrasp::sim::render_scene(&spec, &render).expect("scene");
-    scene
-        .capture
-        .frames
-        .iter()
-        .map(|f| keygrasp::service::convert::frame_to_pb(f, &Default::default(), true))
-        .collect()
-}
-
 /// Streams the cup frames into `id` and plans handover.
 async fn fuse_and_plan(
     client: &mut GraspPlannerClient<Channel>,
     id: &str,
 ) -> pb::PlanGraspResponse {
-    let messages: Vec<_> = frames()
+    let messages: Vec<_> = service_common::wire_frames("cup", 1, 3)
         .into_iter()
         .map(|f| pb::StreamFramesRequest {
             session_id: id.into(),

@@ -4,33 +4,13 @@
 //! proposal is listed over REST with the admin token → approve → the model is retrained to a
 //! new version, which the next plan uses.
 
+mod service_common;
 mod spawned;
 
 use keygrasp::service::proto::v1 as pb;
 use pb::grasp_planner_client::GraspPlannerClient;
 use spawned::{copy_tree, shipped_models, sum_of, Spawned, ADMIN_TOKEN};
 use tonic::transport::Channel;
-
-fn frames() -> Vec<pb::Frame> {
-    let spec = keygrasp::sim::SceneSpec {
-        class: "cup".into(),
-        instance: 1,
-        seed: 3,
-        yaw_rad: 0.3,
-        scale: 1.0,
-    };
-    let render = keygrasp::sim::RenderConfig {
-        intrinsics: keygrasp::camera::Intrinsics::d415_at_width(320),
-        ..keygrasp::sim::RenderConfig::default()
-    };
-    let scene = keygrasp::sim::render_scene(&spec, &render).expect("scene");
-    scene
-        .capture
-        .frames
-        .iter()
-        .map(|f| keygrasp::service::convert::frame_to_pb(f, &Default::default(), true))
-        .collect()
-}
 
 async fn client(server: &Spawned) -> GraspPlannerClient<Channel> {
     GraspPlannerClient::connect(server.grpc_uri())
@@ -50,7 +30,7 @@ async fn plan(client: &mut GraspPlannerClient<Channel>) -> (String, pb::PlanGras
         .unwrap()
         .into_inner()
         .session_id;
-    let messages: Vec<_> = frames()
+    let messages: Vec<_> = service_common::wire_frames("cup", 1, 3)
         .into_iter()
         .map(|f| pb::StreamFramesRequest {
             session_id: id.clone(),
