@@ -6,18 +6,20 @@ use super::closing::{close_fingers, CloseFailure};
 use super::criteria::{p1_contact_angle, p2_surface_quality, p3_task, Weights};
 use super::gripper::Gripper;
 use super::hand::HandGeometry;
-use super::mass::{contact_patch_radius_m, p4_hold, MassEstimate, PadGrip};
+use super::mass::{p4_hold, MassEstimate, PadGrip};
 use super::optimise::optimise;
-use super::patch::{crest_patch, patch_normal, PadPatch};
+use super::patch::{crest_patch, PadPatch};
 use super::refusal::refusal;
 use super::sampling::sample_without_replacement;
 use super::scene::PlanningScene;
 use super::unknown::UnknownProbe;
 use super::{Contact, DropReason, Grasp, GraspError, PlanOutput, PlannerConfig, Score};
-use crate::geometry::{Isometry3, Plane, Point3, Surface, TriMesh, Vector3};
+use crate::geometry::{Isometry3, Plane, Surface, TriMesh, Vector3};
 use rayon::prelude::*;
 use std::collections::BTreeMap;
 use std::time::Instant;
+
+mod pad;
 
 /// The arm's side of planning: where its base is and whether it reaches a TCP pose.
 ///
@@ -66,14 +68,6 @@ struct Context<'a> {
 /// Depth of the band of recovered points nearest a pad that it rests on: its 1 mm of
 /// rubber, metres (`patch::crest_patch`).
 const CREST_BAND_M: f64 = 0.001;
-
-/// Radius of the patch whose mean normal is a contact's normal, as a fraction of the pad's
-/// larger side (see `Context::pad_normal`).
-const PAD_FOOTPRINT: f64 = 0.25;
-
-/// Points whose normal is within 60° of facing the pad count towards its normal; the
-/// side faces of a small part (a handle's edges, at 90°) are left out.
-const FACING_COS: f64 = 0.5;
 
 /// On a scene without a space map (a surface not fused from cameras), a contact on a wall of
 /// the table completion counts when observed surface lies within this distance of it: the
@@ -215,81 +209,6 @@ impl Context<'_> {
             },
             opening_m: closed.opening_m,
         })
-    }
-
-    /// The normal a finger pad feels at `contact` when pushing along `push`: the mean normal
-    /// of the recovered points within [`PAD_FOOTPRINT`] of the pad's size that face the pad.
-    /// One recovered normal carries the noise of a single pSDF cell (a median error near 20°
-    /// on a cup seen at 55–70° incidence); the mean over the footprint is within the
-    /// friction cone's half-angle where the surface is. The whole pad would be too wide: on
-    /// a 12 mm handle it spans the curve up to where the observed surface ends, and tilts
-    /// the mean towards the cameras. Points on the far side of a thin wall face away and
-    /// are left out.
-    fn pad_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
-        self.facing_normal_sum(contact, push, self.pad_footprint_m())
-            .try_normalize(1e-9)
-    }
-
-    /// The normal of the surface under the whole pad at `contact` ([`patch_normal`]).
-    fn patch_normal(&self, contact: &Point3, push: &Vector3, tcp: &Isometry3) -> Option<Vector3> {
-        patch_normal(
-            &self.scene.index,
-            self.surface,
-            &self.gripper.pad,
-            contact,
-            push,
-            tcp,
-        )
-    }
-
-    /// The pads' grip at these contacts: torsional friction over the smaller of the two
-    /// patches the pads press on (`mass::contact_patch_radius_m`).
-    fn pad_grip(&self, contacts: &[Contact], line: &Vector3, tcp: &Isometry3) -> PadGrip {
-        let radius_m = contacts
-            .iter()
-            .zip([*line, -*line])
-            .map(|(c, push)| {
-                contact_patch_radius_m(
-                    &self.scene.index,
-                    &self.surface.points,
-                    &self.gripper.pad,
-                    &c.point,
-                    &push,
-                    tcp,
-                    self.grip.torsion_radius_m,
-                )
-            })
-            .fold(f64::INFINITY, f64::min);
-        PadGrip {
-            torsion_radius_m: radius_m,
-            ..self.grip
-        }
-    }
-
-    /// Radius of the patch a pad feels, metres.
-    fn pad_footprint_m(&self) -> f64 {
-        PAD_FOOTPRINT * self.gripper.pad.width_m.max(self.gripper.pad.height_m)
-    }
-
-    /// Sum of the recovered normals within `radius_m` of `contact` that face a pad pushing
-    /// along `push` (within 60°).
-    fn facing_normal_sum(&self, contact: &Point3, push: &Vector3, radius_m: f64) -> Vector3 {
-        self.scene
-            .index
-            .within(contact, radius_m)
-            .iter()
-            .map(|&(j, _)| self.surface.normals[j])
-            .filter(|n| n.dot(push) < -FACING_COS)
-            .fold(Vector3::zeros(), |acc, n| acc + n)
-    }
-
-    /// The normal of a contact on a wall under a seen lower rim: the seen surface's normal
-    /// next to it ([`Self::pad_normal`], which may reach over the rim) made level, as the
-    /// wall is. A wall triangle's own normal follows the rim's marching-cubes steps and is
-    /// tens of degrees off along a thin shaft.
-    fn wall_normal(&self, contact: &Point3, push: &Vector3) -> Option<Vector3> {
-        let n = self.facing_normal_sum(contact, push, WALL_BAND_M.max(self.pad_footprint_m()));
-        (n - self.up * self.up.dot(&n)).try_normalize(1e-9)
     }
 
     /// The expensive checks of a scored pose: the hand against the object, then the arm.
